@@ -51,6 +51,23 @@ pub enum PolicyCommand {
     Eval(EvalArgs),
     /// Train and evaluate a grid of hyperparameters; write a table, JSON and a figure.
     Sweep(SweepArgs),
+    /// Cross-validate one configuration: one policy per block of held-out
+    /// demonstrations, every demonstration held out once; per-fold table
+    /// and the mean (`crossval.json`, `fold_K/` under the output directory).
+    Crossval(CrossvalArgs),
+}
+
+/// Arguments of `ballista learn crossval`: the training options of `learn
+/// train` (`--validation` is the fold size, `--seed` the permutation's),
+/// `-o` the output directory.
+#[derive(Args, Debug)]
+pub struct CrossvalArgs {
+    /// Training options, data set and output directory.
+    #[command(flatten)]
+    pub train: TrainArgs,
+    /// Folds to run (default: all, n / validation).
+    #[arg(long)]
+    pub folds: Option<usize>,
 }
 
 /// Arguments of `ballista demos preprocess`.
@@ -110,7 +127,8 @@ pub struct SimulateArgs {
 pub struct TrainArgs {
     /// Data-set directory.
     pub dataset: PathBuf,
-    /// Output policy directory (`policy.safetensors`, `policy.json`).
+    /// Output directory: the policy (`policy.safetensors`, `policy.json`);
+    /// for `crossval`, one policy per fold (`fold_K/`) and `crossval.json`.
     #[arg(short, long)]
     pub output: PathBuf,
     /// Architecture.
@@ -149,6 +167,13 @@ pub struct TrainArgs {
     /// Learning rate at the last epoch of a cosine schedule (default: constant).
     #[arg(long)]
     pub final_lr: Option<f64>,
+    /// Also train on the training demonstrations mirrored left-right (y → −y).
+    #[arg(long)]
+    pub mirror_y: bool,
+    /// Hold out block K of `--validation` demonstrations of the seeded
+    /// permutation (0: the default split; `learn crossval` runs them all).
+    #[arg(long, default_value_t = 0)]
+    pub fold: usize,
 }
 
 impl TrainArgs {
@@ -166,6 +191,8 @@ impl TrainArgs {
             weight_decay: self.weight_decay,
             release_weight: self.release_weight,
             final_learning_rate: self.final_lr,
+            mirror_y: self.mirror_y,
+            fold: self.fold,
             ..d
         }
     }
@@ -233,6 +260,9 @@ pub struct SweepArgs {
     /// Time-signal settings to compare.
     #[arg(long, value_delimiter = ',', default_values_t = vec![true, false])]
     pub time_signal: Vec<bool>,
+    /// AdamW weight decays to compare (0: plain Adam, the seed's optimiser).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.0])]
+    pub weight_decay: Vec<f64>,
     /// Held-out demonstrations.
     #[arg(long, default_value_t = 5)]
     pub validation: usize,
@@ -275,6 +305,7 @@ impl LearnCommand {
                 PolicyCommand::Generate(a) => generate(a),
                 PolicyCommand::Eval(a) => eval_cmd(a),
                 PolicyCommand::Sweep(a) => sweep(a),
+                PolicyCommand::Crossval(a) => crossval(a),
             },
         }
     }
@@ -504,6 +535,50 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
+fn crossval(a: CrossvalArgs) -> Result<()> {
+    let ds = Dataset::read(&a.train.dataset)?;
+    let cfg = a.train.config();
+    std::fs::create_dir_all(&a.train.output)
+        .with_context(|| format!("creating {}", a.train.output.display()))?;
+    let fmt = |m: Option<f64>| m.map_or("inf".to_string(), |v| format!("{v:.4}"));
+    println!("fold  validation demonstrations                          cosine  throw error (m)  valid  train s");
+    let out = a.train.output.clone();
+    let cv = crate::crossval::run(&ds.demos, &cfg, a.folds, &mut |f, policy| {
+        println!(
+            "{:>4}  {:<48} {:.4}  {:>15}  {}/{}  {:7.1}",
+            f.fold,
+            f.validation_demos.join(","),
+            f.validation.cosine_similarity,
+            fmt(f.validation.mean_throw_error_m),
+            f.validation.valid_releases,
+            f.validation.demos,
+            f.train_seconds
+        );
+        // Each fold's policy, for `learn eval` and `learn generate`.
+        policy.save(&out.join(format!("fold_{}", f.fold)))
+    })?;
+    let c = cv.cosine_similarity;
+    println!(
+        "mean over {} folds: cosine {:.4} (sd {:.4}, {:.4}–{:.4}); throw error {}; valid releases {}/{}",
+        cv.folds.len(),
+        c.mean,
+        c.std,
+        c.min,
+        c.max,
+        cv.mean_throw_error_m.map_or("inf (a fold never releases)".to_string(), |t| format!(
+            "{:.4} m (sd {:.4}, {:.4}–{:.4})",
+            t.mean, t.std, t.min, t.max
+        )),
+        cv.valid_releases,
+        cv.validation_throws
+    );
+    let json = a.train.output.join("crossval.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&cv)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    println!("wrote {}", json.display());
+    Ok(())
+}
+
 fn sweep(a: SweepArgs) -> Result<()> {
     let ds = Dataset::read(&a.dataset)?;
     let grid = SweepGrid {
@@ -512,6 +587,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         epochs: a.epochs,
         learning_rates: a.lr,
         time_signal: a.time_signal,
+        weight_decays: a.weight_decay,
     };
     let base = TrainConfig {
         validation_demos: a.validation,
@@ -521,7 +597,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
     let configs = configurations(&grid, &base);
     std::fs::create_dir_all(&a.output)?;
     let mut rows = Vec::new();
-    let mut csv = String::from("architecture,hidden_units,epochs,learning_rate,time_signal,train_s,cosine_train,cosine_val,throw_train_m,throw_val_m,valid_val\n");
+    let mut csv = String::from("architecture,hidden_units,epochs,learning_rate,time_signal,weight_decay,train_s,cosine_train,cosine_val,throw_train_m,throw_val_m,valid_val\n");
     let fmt = |m: Option<f64>| m.map_or("inf".to_string(), |v| format!("{v:.4}"));
     for (k, c) in configs.iter().enumerate() {
         let row = run_one(&ds.demos, c)?;
@@ -531,12 +607,13 @@ fn sweep(a: SweepArgs) -> Result<()> {
             .as_ref()
             .unwrap_or(&row.evaluation.train);
         let line = format!(
-            "{:?},{},{},{:e},{},{:.1},{:.4},{:.4},{},{},{}/{}",
+            "{:?},{},{},{:e},{},{},{:.1},{:.4},{:.4},{},{},{}/{}",
             c.architecture,
             c.hidden_units,
             c.epochs,
             c.learning_rate,
             c.time_signal,
+            c.weight_decay,
             row.train_seconds,
             row.evaluation.train.cosine_similarity,
             v.cosine_similarity,
@@ -633,6 +710,34 @@ mod tests {
         assert!(
             matches!(c.command, LearnCommand::Learn { command: PolicyCommand::Sweep(ref s) } if s.arch.len() == 2 && s.time_signal == vec![true, false])
         );
+        let c = Cli::try_parse_from([
+            "ballista",
+            "learn",
+            "crossval",
+            "ds",
+            "-o",
+            "cv",
+            "--hidden",
+            "128",
+            "--mirror-y",
+            "--folds",
+            "3",
+        ])
+        .unwrap();
+        match c.command {
+            LearnCommand::Learn {
+                command: PolicyCommand::Crossval(a),
+            } => {
+                assert_eq!(a.folds, Some(3));
+                let cfg = a.train.config();
+                assert!(cfg.mirror_y);
+                assert_eq!(
+                    (cfg.hidden_units, cfg.validation_demos, cfg.fold),
+                    (128, 5, 0)
+                );
+            }
+            other => panic!("{other:?}"),
+        }
         assert!(Cli::try_parse_from([
             "ballista",
             "demos",

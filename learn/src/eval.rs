@@ -5,7 +5,7 @@
 
 use crate::dataset::{Demonstration, State};
 use crate::policy::{Policy, PolicyError};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Gravity of the ballistic throw estimate, m/s².
@@ -157,23 +157,54 @@ pub fn ballistic_landing(
     Some(Vector3::new(p0.x + v0.x * t, p0.y + v0.y * t, ground_z_m))
 }
 
-/// Half-width of the central difference that estimates the release
-/// velocity, samples (±2 at 100 Hz: 40 ms, long enough to average what is
-/// left of the forward-fill sawtooth after smoothing).
-pub const RELEASE_VELOCITY_HALF_WIDTH: usize = 2;
+/// Half-width of the window of the release-state fit, samples (±6 at
+/// 100 Hz: 120 ms). Chosen against the demonstration simulator's ground
+/// truth (BENCHMARKS.md, "Release velocity estimate"): after forward-fill
+/// resampling of bursty motion capture, a ±2 central difference keeps enough
+/// sawtooth that the demonstrations' implied landings scatter by 0.038 m
+/// around the best linear function of their targets; the ±6 quadratic fit
+/// leaves 0.024–0.029 m.
+pub const RELEASE_FIT_HALF_WIDTH: usize = 6;
 
-/// The throw a trajectory implies: release at the first sample with
-/// g ≥ 0.5, velocity by central difference there, ballistic landing on the
-/// target's ground plane. `None` when the release never crosses 0.5.
-pub fn implied_landing(states: &[State], rate_hz: f64, ground_z_m: f64) -> Option<Vector3<f64>> {
-    let i = release_sample(states)?;
-    let k = RELEASE_VELOCITY_HALF_WIDTH;
-    let (a, b) = (i.saturating_sub(k), (i + k).min(states.len() - 1));
-    if a == b {
+/// Release position and velocity of a trajectory at sample `i`: a
+/// least-squares quadratic in time fitted to each position coordinate over
+/// the samples within ±[`RELEASE_FIT_HALF_WIDTH`] of `i` (clipped at the
+/// ends), evaluated at `i` (a Savitzky–Golay estimate). `None` when fewer
+/// than 3 samples fall in the window or `i` is out of range.
+pub fn release_state(
+    states: &[State],
+    i: usize,
+    rate_hz: f64,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    if i >= states.len() {
         return None;
     }
-    let v = (states[b].position_m - states[a].position_m) * rate_hz / (b - a) as f64;
-    ballistic_landing(&states[i].position_m, &v, ground_z_m)
+    let k = RELEASE_FIT_HALF_WIDTH;
+    let (a, b) = (i.saturating_sub(k), (i + k).min(states.len() - 1));
+    if b - a < 2 {
+        return None;
+    }
+    // Normal equations of [1, t, t²] with t in seconds from sample i.
+    let mut ata = Matrix3::zeros();
+    let mut aty = Matrix3::zeros();
+    for (j, s) in states.iter().enumerate().take(b + 1).skip(a) {
+        let t = (j as f64 - i as f64) / rate_hz;
+        let row = Vector3::new(1.0, t, t * t);
+        ata += row * row.transpose();
+        aty += row * s.position_m.transpose();
+    }
+    let c = ata.try_inverse()? * aty;
+    Some((c.row(0).transpose(), c.row(1).transpose()))
+}
+
+/// The throw a trajectory implies: release at the first sample with
+/// g ≥ 0.5, position and velocity there from [`release_state`], ballistic
+/// landing on the target's ground plane. `None` when the release never
+/// crosses 0.5.
+pub fn implied_landing(states: &[State], rate_hz: f64, ground_z_m: f64) -> Option<Vector3<f64>> {
+    let i = release_sample(states)?;
+    let (p, v) = release_state(states, i, rate_hz)?;
+    ballistic_landing(&p, &v, ground_z_m)
 }
 
 /// Generates a throw for every demonstration and compares them.
@@ -386,6 +417,31 @@ mod tests {
             (hit.x - (0.03 + (2.0 / 9.81f64).sqrt())).abs() < 1e-9,
             "{hit}"
         );
+    }
+
+    #[test]
+    fn release_state_recovers_a_parabola_exactly_also_at_the_end() {
+        // x(t) = 0.5 + 2 t + 3 t², z(t) = 1 − t: a quadratic fit is exact.
+        let at = |j: usize| {
+            let t = j as f64 / 100.0;
+            State {
+                position_m: Vector3::new(0.5 + 2.0 * t + 3.0 * t * t, 0.0, 1.0 - t),
+                orientation: UnitQuaternion::identity(),
+                release: 0.0,
+            }
+        };
+        let states: Vec<State> = (0..20).map(at).collect();
+        for i in [10, 19, 0] {
+            let t = i as f64 / 100.0;
+            let (p, v) = release_state(&states, i, 100.0).unwrap();
+            assert!((p - at(i).position_m).norm() < 1e-9, "{i}: {p}");
+            assert!(
+                (v - Vector3::new(2.0 + 6.0 * t, 0.0, -1.0)).norm() < 1e-7,
+                "{i}: {v}"
+            );
+        }
+        assert!(release_state(&states, 20, 100.0).is_none());
+        assert!(release_state(&states[..2], 1, 100.0).is_none());
     }
 
     #[test]

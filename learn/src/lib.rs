@@ -5,6 +5,7 @@
 //! evaluation against the demonstrations.
 
 pub mod cli;
+pub mod crossval;
 pub mod dataset;
 pub mod eval;
 pub mod mocap;

@@ -5,7 +5,7 @@
 use crate::dataset::Demonstration;
 use crate::eval::{evaluate, Evaluation};
 use crate::plot::Panel;
-use crate::policy::{train, Architecture, PolicyError, TrainConfig};
+use crate::policy::{train, Architecture, Policy, PolicyError, TrainConfig};
 use serde::{Deserialize, Serialize};
 
 /// The grid: every combination is trained.
@@ -21,6 +21,8 @@ pub struct SweepGrid {
     pub learning_rates: Vec<f64>,
     /// With / without the time signal.
     pub time_signal: Vec<bool>,
+    /// AdamW weight decays (0: plain Adam).
+    pub weight_decays: Vec<f64>,
 }
 
 /// One trained and evaluated model of the sweep.
@@ -42,15 +44,18 @@ pub fn configurations(grid: &SweepGrid, base: &TrainConfig) -> Vec<TrainConfig> 
             for &epochs in &grid.epochs {
                 for &learning_rate in &grid.learning_rates {
                     for &time_signal in &grid.time_signal {
-                        out.push(TrainConfig {
-                            architecture,
-                            hidden_units,
-                            epochs,
-                            learning_rate,
-                            time_signal,
-                            batch_size: TrainConfig::defaults(architecture).batch_size,
-                            ..base.clone()
-                        });
+                        for &weight_decay in &grid.weight_decays {
+                            out.push(TrainConfig {
+                                architecture,
+                                hidden_units,
+                                epochs,
+                                learning_rate,
+                                time_signal,
+                                weight_decay,
+                                batch_size: TrainConfig::defaults(architecture).batch_size,
+                                ..base.clone()
+                            });
+                        }
                     }
                 }
             }
@@ -61,6 +66,14 @@ pub fn configurations(grid: &SweepGrid, base: &TrainConfig) -> Vec<TrainConfig> 
 
 /// Trains and evaluates one configuration.
 pub fn run_one(demos: &[Demonstration], cfg: &TrainConfig) -> Result<SweepRow, PolicyError> {
+    train_and_evaluate(demos, cfg).map(|(_, row)| row)
+}
+
+/// Trains one configuration; returns the policy and its evaluation.
+pub fn train_and_evaluate(
+    demos: &[Demonstration],
+    cfg: &TrainConfig,
+) -> Result<(Policy, SweepRow), PolicyError> {
     let policy = train(demos, cfg, &mut |_| {})?;
     let by_name = |names: &[String]| -> Vec<&Demonstration> {
         demos.iter().filter(|d| names.contains(&d.name)).collect()
@@ -73,14 +86,15 @@ pub fn run_one(demos: &[Demonstration], cfg: &TrainConfig) -> Result<SweepRow, P
     } else {
         Some(evaluate(&policy, &val)?)
     };
-    Ok(SweepRow {
+    let row = SweepRow {
         config: cfg.clone(),
         evaluation: Evaluation {
             train: train_m,
             validation,
         },
         train_seconds: t.seconds,
-    })
+    };
+    Ok((policy, row))
 }
 
 fn throw(row: &SweepRow, validation: bool) -> f64 {
@@ -99,7 +113,7 @@ fn throw(row: &SweepRow, validation: bool) -> f64 {
 /// and set (the seed's Fig. 4.7).
 pub fn panels(rows: &[SweepRow]) -> Vec<Panel> {
     type Key = fn(&TrainConfig) -> String;
-    let keys: [(&str, Key); 4] = [
+    let keys: [(&str, Key); 5] = [
         ("units", |c| c.hidden_units.to_string()),
         ("epochs", |c| c.epochs.to_string()),
         ("learning rate", |c| format!("{:e}", c.learning_rate)),
@@ -110,6 +124,7 @@ pub fn panels(rows: &[SweepRow]) -> Vec<Panel> {
                 "without".into()
             }
         }),
+        ("weight decay", |c| format!("{}", c.weight_decay)),
     ];
     keys.iter()
         .map(|(title, key)| {
@@ -154,9 +169,11 @@ mod tests {
             epochs: vec![10],
             learning_rates: vec![1e-3, 1e-4],
             time_signal: vec![true, false],
+            weight_decays: vec![0.0, 0.05],
         };
         let c = configurations(&grid, &TrainConfig::defaults(Architecture::Gru));
-        assert_eq!(c.len(), 16);
+        assert_eq!(c.len(), 32);
+        assert_eq!(c.iter().filter(|c| c.weight_decay == 0.05).count(), 16);
         assert!(c
             .iter()
             .filter(|c| c.architecture == Architecture::Feedforward)

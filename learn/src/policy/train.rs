@@ -49,6 +49,47 @@ pub struct TrainConfig {
     /// `learning_rate` (`None`: constant, the seed's schedule).
     #[serde(default)]
     pub final_learning_rate: Option<f64>,
+    /// Also train on every training demonstration mirrored in the capture
+    /// frame's xz plane ([`mirrored`]): doubles a small set, assuming the
+    /// demonstrator throws alike to the left and to the right (true of the
+    /// simulator; an approximation for a one-handed human). `false`: the
+    /// seed's data only.
+    #[serde(default)]
+    pub mirror_y: bool,
+    /// Which block of `validation_demos` demonstrations of the seeded
+    /// permutation is held out: 0 the last block (the default split), 1 the
+    /// one before it, … up to n / `validation_demos` − 1. `ballista learn
+    /// crossval` trains one policy per block, so every demonstration is
+    /// held out exactly once.
+    #[serde(default)]
+    pub fold: usize,
+}
+
+/// A demonstration mirrored in the xz plane: y of positions and target
+/// negated, orientations reflected (R → M R M with M = diag(1, −1, 1), i.e.
+/// quaternion (x, y, z, w) → (−x, y, −z, w)), release unchanged. The name
+/// gets a `~mirror` suffix.
+pub fn mirrored(d: &Demonstration) -> Demonstration {
+    let flip = |v: &nalgebra::Vector3<f64>| nalgebra::Vector3::new(v.x, -v.y, v.z);
+    Demonstration {
+        name: format!("{}~mirror", d.name),
+        rate_hz: d.rate_hz,
+        target_m: flip(&d.target_m),
+        states: d
+            .states
+            .iter()
+            .map(|s| {
+                let q = s.orientation.quaternion();
+                crate::dataset::State {
+                    position_m: flip(&s.position_m),
+                    orientation: nalgebra::UnitQuaternion::new_unchecked(
+                        nalgebra::Quaternion::new(q.w, -q.i, q.j, -q.k),
+                    ),
+                    release: s.release,
+                }
+            })
+            .collect(),
+    }
 }
 
 fn one() -> f64 {
@@ -86,6 +127,8 @@ impl TrainConfig {
                 weight_decay: 0.0,
                 release_weight: 1.0,
                 final_learning_rate: None,
+                mirror_y: false,
+                fold: 0,
             },
             Architecture::Gru => Self {
                 architecture,
@@ -101,6 +144,8 @@ impl TrainConfig {
                 weight_decay: 0.0,
                 release_weight: 1.0,
                 final_learning_rate: None,
+                mirror_y: false,
+                fold: 0,
             },
         }
     }
@@ -136,16 +181,30 @@ pub struct TrainingReport {
     pub seconds: f64,
 }
 
-/// Splits demonstration indices into (train, validation), seeded.
-pub fn split_demos(n: usize, validation: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
+/// Splits demonstration indices into (train, validation), seeded: the
+/// validation set is block `fold` of `validation` indices, counted from the
+/// end of a seeded permutation (fold 0: its last `validation`). `None` when
+/// the block does not fit (`(fold + 1) · validation > n`). At most n − 1
+/// are held out, so something is left to train on.
+pub fn split_demos(
+    n: usize,
+    validation: usize,
+    seed: u64,
+    fold: usize,
+) -> Option<(Vec<usize>, Vec<usize>)> {
     let mut idx: Vec<usize> = (0..n).collect();
     idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5eed));
     let v = validation.min(n.saturating_sub(1));
-    let mut val = idx.split_off(n - v);
+    let end = n.checked_sub(fold.checked_mul(v)?)?;
+    let start = end.checked_sub(v)?;
+    if v == 0 && fold > 0 {
+        return None;
+    }
+    let mut val: Vec<usize> = idx.drain(start..end).collect();
     let mut train = idx;
     train.sort_unstable();
     val.sort_unstable();
-    (train, val)
+    Some((train, val))
 }
 
 /// Standardised (inputs, outputs) of each demonstration.
@@ -324,8 +383,25 @@ pub fn train(
         )));
     }
     let rate_hz = demos[0].rate_hz;
-    let (train_idx, val_idx) = split_demos(demos.len(), cfg.validation_demos, cfg.seed);
-    let train_set: Vec<&Demonstration> = train_idx.iter().map(|&i| &demos[i]).collect();
+    let (train_idx, val_idx) = split_demos(demos.len(), cfg.validation_demos, cfg.seed, cfg.fold)
+        .ok_or_else(|| {
+        PolicyError::Training(format!(
+            "fold {} of {} held-out demonstrations does not fit in {} demonstrations",
+            cfg.fold,
+            cfg.validation_demos,
+            demos.len()
+        ))
+    })?;
+    let mirrors: Vec<Demonstration> = if cfg.mirror_y {
+        train_idx.iter().map(|&i| mirrored(&demos[i])).collect()
+    } else {
+        Vec::new()
+    };
+    let train_set: Vec<&Demonstration> = train_idx
+        .iter()
+        .map(|&i| &demos[i])
+        .chain(mirrors.iter())
+        .collect();
     let val_set: Vec<&Demonstration> = val_idx.iter().map(|&i| &demos[i]).collect();
     let width = features::inputs(cfg.time_signal);
     let raw: Vec<features::Transitions> = train_set
@@ -505,7 +581,8 @@ pub fn train(
     };
     let training = TrainingReport {
         config: cfg.clone(),
-        train_demos: train_set.iter().map(|d| d.name.clone()).collect(),
+        // The data set's names (mirrored copies are implied by the config).
+        train_demos: train_idx.iter().map(|&i| demos[i].name.clone()).collect(),
         validation_demos: val_set.iter().map(|d| d.name.clone()).collect(),
         best_epoch,
         best_loss,
@@ -516,14 +593,15 @@ pub fn train(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::dataset::State;
     use nalgebra::{UnitQuaternion, Vector3};
 
     /// Synthetic throws: the hand moves along x at a speed set by the target,
     /// releases at a fixed step. Simple enough for a tiny net in a few epochs.
-    fn synthetic(n: usize) -> Vec<Demonstration> {
+    /// Throws whose speed grows with the target, for training tests.
+    pub(crate) fn synthetic(n: usize) -> Vec<Demonstration> {
         (0..n)
             .map(|k| {
                 let target_x = 1.5 + 0.3 * k as f64 / n as f64;
@@ -555,11 +633,48 @@ mod tests {
 
     #[test]
     fn split_is_demonstration_wise_and_seeded() {
-        let (t, v) = split_demos(10, 3, 4);
+        let (t, v) = split_demos(10, 3, 4, 0).unwrap();
         assert_eq!(t.len(), 7);
         assert_eq!(v.len(), 3);
         assert!(t.iter().all(|i| !v.contains(i)));
-        assert_eq!(split_demos(10, 3, 4), (t, v));
+        assert_eq!(split_demos(10, 3, 4, 0), Some((t, v)));
+    }
+
+    #[test]
+    fn folds_hold_out_every_demonstration_exactly_once() {
+        let mut seen = vec![0usize; 10];
+        for fold in 0..5 {
+            let (t, v) = split_demos(10, 2, 7, fold).unwrap();
+            assert_eq!((t.len(), v.len()), (8, 2));
+            assert!(t.iter().all(|i| !v.contains(i)));
+            v.iter().for_each(|&i| seen[i] += 1);
+        }
+        assert!(seen.iter().all(|&c| c == 1), "{seen:?}");
+        assert_eq!(split_demos(10, 2, 7, 5), None);
+        assert_eq!(split_demos(10, 0, 7, 1), None);
+        // Fold 0 is the default split.
+        assert_eq!(split_demos(10, 2, 7, 0).unwrap().1.len(), 2);
+    }
+
+    #[test]
+    fn a_mirrored_demonstration_reflects_positions_target_and_orientation() {
+        let d = &synthetic(1)[0];
+        let m = mirrored(d);
+        assert_eq!(m.states.len(), d.states.len());
+        assert_eq!(
+            m.target_m,
+            nalgebra::Vector3::new(d.target_m.x, -d.target_m.y, d.target_m.z)
+        );
+        let flip = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, -1.0, 1.0));
+        for (a, b) in d.states.iter().zip(&m.states) {
+            assert_eq!(b.position_m, flip * a.position_m);
+            assert_eq!(b.release, a.release);
+            // R' = M R M, a proper rotation.
+            let expect = flip * a.orientation.to_rotation_matrix().matrix() * flip;
+            assert!((b.orientation.to_rotation_matrix().matrix() - expect).norm() < 1e-12);
+        }
+        // Mirroring twice gives the original back.
+        assert_eq!(mirrored(&m).states, d.states);
     }
 
     fn learns(arch: Architecture, epochs: usize, lr: f64, bound: f64) {
