@@ -4,20 +4,120 @@
 //! axis within 30° of horizontal) and how many valid grasps the estimator
 //! finds with and without one.
 //!
-//! `cargo run --release -p ballista-vision --example exposed_objects -- 1000`
+//! For every run with an exposed object but no valid grasp it prints, per
+//! exposed object, the region that shows most of it and why the estimator
+//! refused that region (size, face coverage, plane or cylinder fit, neck,
+//! bin wall, clutter, approach tilt, or not examined), and a tally of the
+//! reasons. For the can runs without an exposed can it prints how many cans
+//! the scene holds and why none is exposed (all partly covered, or the
+//! visible ones tilted 60–75°, 75–85° or standing on an edge).
+//!
+//! `cargo run --release -p ballista-vision --example exposed_objects -- 1000 [SEED] [-v]`
+//!
+//! `-v` prints every region overlapping an exposed object, not only the main
+//! one; `--only 3,17,42` looks at these scene indices only.
 
 use ballista_vision::grasp::collision::BinWalls;
-use ballista_vision::grasp::{estimate, EstimatorConfig, Frame};
+use ballista_vision::grasp::{explain, EstimatorConfig, Explanation, Frame, RegionOutcome};
 use ballista_vision::scene::objects::ObjectClass;
-use ballista_vision::scene::{bop, generate_scene, Preset, SceneConfig, Sensor};
+use ballista_vision::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor, View};
 use ballista_vision::validate::PRESET_MAX_OBJECTS;
 use nalgebra::Vector3;
+use std::collections::BTreeMap;
+
+/// Angle of a can's broad-face normal from up, or a bottle's axis from horizontal, degrees.
+fn tilt_deg(a: &Annotation, up: &Vector3<f64>) -> f64 {
+    let r = a.camera_T_object.rotation;
+    match a.class {
+        ObjectClass::Can => (r * Vector3::z()).dot(up).abs().clamp(0.0, 1.0).acos(),
+        _ => (r * Vector3::y()).dot(up).abs().clamp(0.0, 1.0).asin(),
+    }
+    .to_degrees()
+}
+
+fn exposed(a: &Annotation, class: ObjectClass, up: &Vector3<f64>) -> bool {
+    let limit = if class == ObjectClass::Can {
+        60.0
+    } else {
+        30.0
+    };
+    a.class == class && a.visible_fraction >= 0.95 && tilt_deg(a, up) <= limit
+}
+
+fn describe(o: &RegionOutcome) -> String {
+    match o {
+        RegionOutcome::NotExamined => "not examined".into(),
+        RegionOutcome::Refused(r) => match r {
+            ballista_vision::grasp::Refusal::FaceSize { long_m, short_m } => format!(
+                "{} ({:.1} × {:.1} mm)",
+                r.name(),
+                long_m * 1e3,
+                short_m * 1e3
+            ),
+            ballista_vision::grasp::Refusal::FaceCoverage { fraction } => {
+                format!("{} ({:.1} %)", r.name(), fraction * 100.0)
+            }
+            ballista_vision::grasp::Refusal::BodyLength { length_m } => {
+                format!("{} ({:.1} mm)", r.name(), length_m * 1e3)
+            }
+            ballista_vision::grasp::Refusal::Neck { more, fewer } => {
+                format!("{} ({more}/{fewer})", r.name())
+            }
+            _ => r.name().into(),
+        },
+        RegionOutcome::Grasp(g) if g.valid => "valid grasp".into(),
+        RegionOutcome::Grasp(g) => format!(
+            "approach: {}",
+            g.reason.map(|r| r.describe()).unwrap_or("invalid")
+        ),
+    }
+}
+
+/// The reason's category, for the tally.
+fn category(o: &RegionOutcome) -> String {
+    match o {
+        RegionOutcome::NotExamined => "not examined".into(),
+        RegionOutcome::Refused(r) => r.name().into(),
+        RegionOutcome::Grasp(g) if g.valid => "valid grasp".into(),
+        RegionOutcome::Grasp(g) => format!("{:?}", g.reason.unwrap()),
+    }
+}
+
+/// Regions overlapping object `index`: (segment, pixels of the object in it).
+fn overlaps(view: &View, ex: &Explanation, index: usize) -> Vec<(usize, usize)> {
+    let mut count: BTreeMap<usize, usize> = BTreeMap::new();
+    for p in view.rendering.visible_pixels(index) {
+        let l = ex.segmentation.labels[p as usize];
+        if l != ballista_vision::grasp::segment::NO_SEGMENT {
+            *count.entry(l as usize).or_default() += 1;
+        }
+    }
+    let mut v: Vec<(usize, usize)> = count.into_iter().collect();
+    v.sort_by_key(|x| std::cmp::Reverse(x.1));
+    v
+}
 
 fn main() {
-    let scenes: usize = std::env::args()
-        .nth(1)
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let verbose = args.iter().any(|a| a == "-v");
+    // `--only 3,17,42`: look at these scene indices only.
+    let only: Option<Vec<usize>> = args.iter().position(|a| a == "--only").map(|i| {
+        args[i + 1]
+            .split(',')
+            .map(|s| s.parse().expect("scene index"))
+            .collect()
+    });
+    let nums: Vec<&String> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| !a.starts_with('-') && (*i == 0 || args[i - 1] != "--only"))
+        .map(|(_, a)| a)
+        .collect();
+    let scenes: usize = nums
+        .first()
         .map(|s| s.parse().expect("number of scenes"))
         .unwrap_or(1000);
+    let seed: u64 = nums.get(1).map(|s| s.parse().expect("seed")).unwrap_or(1);
     let sensor = Sensor::zivid().with_width(960);
     let cfg = EstimatorConfig {
         sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
@@ -25,12 +125,19 @@ fn main() {
     };
     // Per class: runs, valid, runs with an exposed object, valid among those.
     let mut counts = [[0usize; 4]; 2];
+    let mut tally: [BTreeMap<String, usize>; 2] = [BTreeMap::new(), BTreeMap::new()];
+    // Can runs without an exposed can: category → (runs, valid), and cans per scene.
+    let mut hidden: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    let mut hidden_cans: BTreeMap<usize, usize> = BTreeMap::new();
     for i in 0..scenes {
+        if only.as_ref().is_some_and(|o| !o.contains(&i)) {
+            continue;
+        }
         let preset = Preset::Mix {
             max_objects: PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
         };
         let config = SceneConfig::bin_overhead(preset, sensor);
-        let scene = generate_scene(&config, 1, i as u64);
+        let scene = generate_scene(&config, seed, i as u64);
         let view = &scene.views[0];
         let info = bop::camera_info(&sensor, &view.world_T_camera, scene.bin.as_ref());
         let walls = info.bin.as_ref().and_then(|b| BinWalls::new(b).ok());
@@ -49,25 +156,114 @@ fn main() {
             if !scene.objects.iter().any(|o| o.class == class) {
                 continue;
             }
-            let valid = estimate(&frame, &cfg, Some(class), 1)
-                .first()
-                .is_some_and(|g| g.valid);
-            let exposed = view.annotations.iter().any(|a| {
-                let r = a.camera_T_object.rotation;
-                a.class == class
-                    && a.visible_fraction >= 0.95
-                    && match class {
-                        ObjectClass::Can => (r * Vector3::z()).dot(&up).abs() >= 0.5,
-                        _ => (r * Vector3::y()).dot(&up).abs() <= 0.5,
-                    }
-            });
+            let ex = explain(&frame, &cfg, Some(class), 1);
+            let valid = ex.grasps.first().is_some_and(|g| g.valid);
+            let exposed_objects: Vec<&Annotation> = view
+                .annotations
+                .iter()
+                .filter(|a| exposed(a, class, &up))
+                .collect();
+            let is_exposed = !exposed_objects.is_empty();
             let c = &mut counts[ci];
             c[0] += 1;
             c[1] += usize::from(valid);
-            c[2] += usize::from(exposed);
-            c[3] += usize::from(valid && exposed);
+            c[2] += usize::from(is_exposed);
+            c[3] += usize::from(valid && is_exposed);
+            if is_exposed && !valid {
+                println!(
+                    "scene {i} (mix{}, {} objects) {}: {} exposed, no valid grasp",
+                    PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
+                    scene.objects.len(),
+                    class.name(),
+                    exposed_objects.len()
+                );
+                // The run's reason: that of the exposed object whose main
+                // region got furthest (a grasp beats a refusal).
+                let mut run_reason: Option<(u8, String)> = None;
+                for a in &exposed_objects {
+                    let ov = overlaps(view, &ex, a.object_index);
+                    let visible = a.px_count_visib as usize;
+                    let Some(&(seg, n)) = ov.first() else {
+                        println!("  object {}: in no region", a.object_index);
+                        continue;
+                    };
+                    let shown = if verbose { ov.len() } else { 1 };
+                    for &(seg, n) in ov.iter().take(shown) {
+                        let size = ex.segmentation.segments[seg].pixels.len();
+                        println!(
+                            "  object {} (tilt {:.1}°, {:.0} % visible): region rank {} \
+                             holds {:.0} % of it, {:.0} % of the region is it: {}",
+                            a.object_index,
+                            tilt_deg(a, &up),
+                            a.visible_fraction * 100.0,
+                            ex.rank[seg],
+                            100.0 * n as f64 / visible as f64,
+                            100.0 * n as f64 / size as f64,
+                            describe(&ex.outcomes[seg])
+                        );
+                    }
+                    let size = ex.segmentation.segments[seg].pixels.len();
+                    let o = &ex.outcomes[seg];
+                    let mut cat = category(o);
+                    if (n as f64) < 0.95 * size as f64 {
+                        cat = format!("{cat}, region merged with a neighbour");
+                    }
+                    let level = match o {
+                        RegionOutcome::Grasp(_) => 2,
+                        RegionOutcome::Refused(_) => 1,
+                        RegionOutcome::NotExamined => 0,
+                    };
+                    if run_reason.as_ref().is_none_or(|r| level > r.0) {
+                        run_reason = Some((level, cat));
+                    }
+                }
+                let reason = run_reason.map_or("no region".into(), |r| r.1);
+                *tally[ci].entry(reason).or_default() += 1;
+            }
+            if class == ObjectClass::Can && !is_exposed {
+                let cans: Vec<&Annotation> = view
+                    .annotations
+                    .iter()
+                    .filter(|a| a.class == ObjectClass::Can)
+                    .collect();
+                *hidden_cans.entry(cans.len()).or_default() += 1;
+                // The least tilted of the fully visible cans decides.
+                let best = cans
+                    .iter()
+                    .filter(|a| a.visible_fraction >= 0.95)
+                    .map(|a| tilt_deg(a, &up))
+                    .fold(f64::INFINITY, f64::min);
+                let cat = if best.is_infinite() {
+                    "all cans < 95 % visible"
+                } else if best <= 75.0 {
+                    "a visible can tilted 60-75°"
+                } else if best <= 85.0 {
+                    "a visible can tilted 75-85°"
+                } else {
+                    "visible cans on an edge (> 85°)"
+                };
+                let e = hidden.entry(cat).or_default();
+                e.0 += 1;
+                e.1 += usize::from(valid);
+                let detail: Vec<String> = cans
+                    .iter()
+                    .map(|a| {
+                        format!(
+                            "{:.0}%/{:.0}°",
+                            a.visible_fraction * 100.0,
+                            tilt_deg(a, &up)
+                        )
+                    })
+                    .collect();
+                println!(
+                    "scene {i} can, none exposed ({cat}; valid grasp: {valid}): {} cans [visible/tilt: {}]",
+                    cans.len(),
+                    detail.join(" ")
+                );
+            }
         }
     }
+    println!();
     for (name, c) in ["bottle", "can"].iter().zip(&counts) {
         println!(
             "{name}: {} runs, {} valid; {} with an exposed object ({} valid), {} without ({} valid)",
@@ -78,5 +274,19 @@ fn main() {
             c[0] - c[2],
             c[1] - c[3]
         );
+    }
+    for (name, t) in ["bottle", "can"].iter().zip(&tally) {
+        println!("{name} runs with an exposed object and no valid grasp, by reason:");
+        for (reason, n) in t {
+            println!("  {n:4}  {reason}");
+        }
+    }
+    println!("can runs without an exposed can (runs, valid grasps):");
+    for (cat, (n, v)) in &hidden {
+        println!("  {n:4} ({v} valid)  {cat}");
+    }
+    println!("  cans per such scene (cans: scenes):");
+    for (cans, n) in &hidden_cans {
+        println!("    {cans}: {n}");
     }
 }

@@ -159,6 +159,115 @@ struct Hypothesis {
     camera_T_grasp: Isometry3<f64>,
     half_width_m: f64,
     finger_depth_m: f64,
+    /// For a can face: where else on it a suction cup may go.
+    face: Option<FaceArea>,
+}
+
+/// The part of a can face a suction cup may be placed on, around the face
+/// centre: offsets along the long and short axes that keep the cup's lip on
+/// the measured (visible) face and on the model face with a margin.
+#[derive(Debug, Clone, Copy)]
+struct FaceArea {
+    long_axis: Vector3<f64>,
+    short_axis: Vector3<f64>,
+    /// Allowed offsets of the cup centre along the long axis, metres.
+    long_m: (f64, f64),
+    /// Allowed offsets along the short axis, metres.
+    short_m: (f64, f64),
+    /// Plane distance within which the lip's probes must find the face, metres.
+    tol_m: f64,
+}
+
+/// Margin between the cup's lip and the face's edge, metres.
+const CUP_EDGE_MARGIN_M: f64 = 0.005;
+/// Step of the off-centre cup positions tried on a can face, metres.
+const CUP_OFFSET_STEP_M: f64 = 0.005;
+/// Probes around the cup's lip that must find the face plane.
+const CUP_LIP_PROBES: usize = 12;
+
+impl FaceArea {
+    /// Offsets (long, short) to try, nearest the centre first (the centre excluded).
+    fn offsets(&self) -> Vec<(f64, f64)> {
+        let steps = |(lo, hi): (f64, f64)| -> Vec<f64> {
+            let n0 = (lo / CUP_OFFSET_STEP_M).ceil() as i64;
+            let n1 = (hi / CUP_OFFSET_STEP_M).floor() as i64;
+            (n0..=n1).map(|n| n as f64 * CUP_OFFSET_STEP_M).collect()
+        };
+        let (ls, ss) = (steps(self.long_m), steps(self.short_m));
+        let mut v: Vec<(f64, f64)> = ls
+            .iter()
+            .flat_map(|l| ss.iter().map(move |s| (*l, *s)))
+            .filter(|(l, s)| l.abs() + s.abs() > 1e-9)
+            .collect();
+        v.sort_by(|a, b| a.0.hypot(a.1).total_cmp(&b.0.hypot(b.1)));
+        v
+    }
+
+    /// Whether every probe around a lip of radius `r` centred at `q` finds
+    /// the face plane (through `q`, normal `n`): the cup can seal there.
+    fn lip_on_face(&self, frame: &Frame<'_>, q: &Point3<f64>, n: &Vector3<f64>, r: f64) -> bool {
+        let k = frame.intrinsics;
+        (0..CUP_LIP_PROBES).all(|i| {
+            let a = std::f64::consts::TAU * i as f64 / CUP_LIP_PROBES as f64;
+            let pr = q + (self.long_axis * a.cos() + self.short_axis * a.sin()) * r;
+            let Some((c, row)) = k.pixel_of(&pr) else {
+                return false;
+            };
+            let d = f64::from(frame.depth.at(c, row));
+            d > 0.0 && (k.deproject_pixel(c, row, d) - q).dot(n).abs() < self.tol_m
+        })
+    }
+}
+
+/// Why a region yields no grasp hypothesis (see [`explain`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Refusal {
+    /// Larger than any object ([`MAX_REGION_AREA_FACTOR`]): floor or wall.
+    TooLarge,
+    /// No plane fits the region well enough for a can face.
+    PlaneFit,
+    /// The face's spans do not match the can's (full, or one end covered):
+    /// measured long and short side, metres (erosion included).
+    FaceSize {
+        /// Measured extent along the first principal axis, metres.
+        long_m: f64,
+        /// Measured extent along the second principal axis, metres.
+        short_m: f64,
+    },
+    /// Fewer pixels than the face rectangle implies: something covers it.
+    FaceCoverage {
+        /// Inlier pixels over the rectangle's expected pixels.
+        fraction: f64,
+    },
+    /// No cylinder of the bottle's radius fits the region well enough.
+    CylinderFit,
+    /// The cylinder's length is not the bottle body's, metres measured.
+    BodyLength {
+        /// Measured body length, metres (erosion included).
+        length_m: f64,
+    },
+    /// No clear neck at exactly one end (probe hits at the two ends).
+    Neck {
+        /// Probes that found a neck at the end with more.
+        more: usize,
+        /// Probes at the other end.
+        fewer: usize,
+    },
+}
+
+impl Refusal {
+    /// A short name for reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::TooLarge => "region too large",
+            Self::PlaneFit => "plane fit",
+            Self::FaceSize { .. } => "face size",
+            Self::FaceCoverage { .. } => "face coverage",
+            Self::CylinderFit => "cylinder fit",
+            Self::BodyLength { .. } => "body length",
+            Self::Neck { .. } => "neck",
+        }
+    }
 }
 
 fn frame_from_axes(
@@ -232,12 +341,13 @@ fn try_bottle(
     pts: &[Point3<f64>],
     cfg: &EstimatorConfig,
     sigma_m: f64,
-) -> Option<Hypothesis> {
+) -> Result<Hypothesis, Refusal> {
     let b = &cfg.bottle;
     let inlier = 0.0015 + 3.0 * sigma_m;
-    let fit = fit::fit_cylinder(pts, b.body_radius_m, &(-frame.up_camera), inlier)?;
+    let fit = fit::fit_cylinder(pts, b.body_radius_m, &(-frame.up_camera), inlier)
+        .ok_or(Refusal::CylinderFit)?;
     if fit.rms_m > 0.0006 + 1.5 * sigma_m || fit.inlier_fraction < 0.75 {
-        return None;
+        return Err(Refusal::CylinderFit);
     }
     let (a, c) = (fit.axis, fit.axis_point);
     let (mut t0, mut t1) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -252,7 +362,9 @@ fn try_bottle(
     }
     let erosion_m = 2.0 * segment::BORDER_EROSION_PX * c.z / frame.intrinsics.fx;
     if ((t1 - t0) - (b.body_length_m - erosion_m)).abs() > cfg.size_tolerance_m {
-        return None;
+        return Err(Refusal::BodyLength {
+            length_m: t1 - t0 + erosion_m,
+        });
     }
     let tol = 0.0015 + 3.0 * sigma_m;
     let neck_hi = neck_evidence(frame, &c, &a, t1, 1.0, b, tol);
@@ -260,7 +372,7 @@ fn try_bottle(
     // A flipped bottle is a 180° error: demand a clear neck at one end only.
     let (more, fewer) = (neck_hi.max(neck_lo), neck_hi.min(neck_lo));
     if more < MIN_NECK_PROBES || fewer > MAX_OTHER_END_PROBES {
-        return None;
+        return Err(Refusal::Neck { more, fewer });
     }
     let axis_to_neck = if neck_hi > neck_lo { a } else { -a };
     let centre = c + a * ((t0 + t1) / 2.0);
@@ -269,11 +381,12 @@ fn try_bottle(
     let z = -n_out;
     let y = axis_to_neck;
     let x = y.cross(&z);
-    Some(Hypothesis {
+    Ok(Hypothesis {
         class: ObjectClass::Bottle,
         camera_T_grasp: frame_from_axes(&p, x, y, z),
         half_width_m: b.body_radius_m,
         finger_depth_m: b.body_radius_m,
+        face: None,
     })
 }
 
@@ -370,12 +483,12 @@ fn try_can(
     cfg: &EstimatorConfig,
     sigma_m: f64,
     pixel_count: usize,
-) -> Option<Hypothesis> {
+) -> Result<Hypothesis, Refusal> {
     let h = cfg.can_half_extents_m;
-    let (plane, inliers) = fit::fit_plane(pts, 0.0015 + 3.0 * sigma_m)?;
+    let (plane, inliers) = fit::fit_plane(pts, 0.0015 + 3.0 * sigma_m).ok_or(Refusal::PlaneFit)?;
     // A side face merged into the region is shed by the inlier band.
     if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
-        return None;
+        return Err(Refusal::PlaneFit);
     }
     let mut n = plane.normal;
     if n.dot(&frame.up_camera) < 0.0 {
@@ -442,6 +555,10 @@ fn try_can(
             let lm = face.axis_centre(l, 2.0 * h[1])?;
             let sm = face.axis_centre(s, 2.0 * h[0])?;
             Some((l.0, lm, s.0, sm))
+        })
+        .ok_or(Refusal::FaceSize {
+            long_m: len1 + erosion_m,
+            short_m: len2 + erosion_m,
         })?;
     // Coverage: an occluded face has fewer pixels than its rectangle implies.
     let k = frame.intrinsics;
@@ -450,9 +567,33 @@ fn try_can(
     let expected = len1 * len2 / px_area;
     let inlier_pixels = pixel_count as f64 * plane.inlier_fraction;
     if inlier_pixels < 0.88 * expected {
-        return None;
+        return Err(Refusal::FaceCoverage {
+            fraction: inlier_pixels / expected,
+        });
     }
     let p = c + long_axis * long_mid + short_axis * short_mid;
+    // Off-centre cup positions: the lip stays on the measured face (the
+    // eroded inlier spans) and on the model face, with a margin.
+    let face_area = match cfg.gripper {
+        Gripper::Suction { cup_radius_m, .. } => {
+            let reach = cup_radius_m + CUP_EDGE_MARGIN_M;
+            let span = |axis: &Vector3<f64>, mid: f64, half: f64| {
+                let (lo, hi) = if axis == &e1 { (a0, a1) } else { (b0, b1) };
+                (
+                    (lo + reach - mid).max(reach - half),
+                    (hi - reach - mid).min(half - reach),
+                )
+            };
+            Some(FaceArea {
+                long_axis,
+                short_axis,
+                long_m: span(&long_axis, long_mid, h[1]),
+                short_m: span(&short_axis, short_mid, h[0]),
+                tol_m: 0.0015 + 3.0 * sigma_m,
+            })
+        }
+        Gripper::Parallel { .. } => None,
+    };
     let z = -n;
     let y = if long_axis.x >= 0.0 {
         long_axis
@@ -460,11 +601,12 @@ fn try_can(
         -long_axis
     };
     let x = y.cross(&z);
-    Some(Hypothesis {
+    Ok(Hypothesis {
         class: ObjectClass::Can,
         camera_T_grasp: frame_from_axes(&p, x, y, z),
         half_width_m: h[0],
         finger_depth_m: h[2],
+        face: face_area,
     })
 }
 
@@ -477,6 +619,71 @@ pub fn estimate(
     cfg: &EstimatorConfig,
     class_filter: Option<ObjectClass>,
     max_grasps: usize,
+) -> Vec<Grasp> {
+    search(frame, cfg, class_filter, max_grasps, None)
+}
+
+/// What became of one region of the segmentation in [`explain`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RegionOutcome {
+    /// Not examined: beyond [`EstimatorConfig::max_candidates`] from the top
+    /// of the pile, or a valid grasp was found before it.
+    NotExamined,
+    /// No hypothesis of a wanted class.
+    Refused(Refusal),
+    /// A hypothesis, with the approach check's verdict in `valid`/`reason`.
+    Grasp(Grasp),
+}
+
+/// The estimator's work on one frame, region by region, for diagnostics.
+#[derive(Debug, Clone)]
+pub struct Explanation {
+    /// The segmentation the estimator worked on.
+    pub segmentation: segment::Segmentation,
+    /// Per segment (same index): what became of it.
+    pub outcomes: Vec<RegionOutcome>,
+    /// Per segment: its rank from the top of the pile (0 = highest).
+    pub rank: Vec<usize>,
+    /// What [`estimate`] returns for the same arguments.
+    pub grasps: Vec<Grasp>,
+}
+
+/// Runs [`estimate`] and records, per region, why it gave no valid grasp.
+pub fn explain(
+    frame: &Frame<'_>,
+    cfg: &EstimatorConfig,
+    class_filter: Option<ObjectClass>,
+    max_grasps: usize,
+) -> Explanation {
+    let mut trace = None;
+    let grasps = search(frame, cfg, class_filter, max_grasps, Some(&mut trace));
+    let (segmentation, outcomes, rank) = trace.unwrap_or_else(|| {
+        (
+            segment::Segmentation {
+                labels: Vec::new(),
+                segments: Vec::new(),
+            },
+            Vec::new(),
+            Vec::new(),
+        )
+    });
+    Explanation {
+        segmentation,
+        outcomes,
+        rank,
+        grasps,
+    }
+}
+
+/// Segmentation, per-segment outcomes and ranks recorded by [`search`].
+type Trace = (segment::Segmentation, Vec<RegionOutcome>, Vec<usize>);
+
+fn search(
+    frame: &Frame<'_>,
+    cfg: &EstimatorConfig,
+    class_filter: Option<ObjectClass>,
+    max_grasps: usize,
+    mut trace: Option<&mut Option<Trace>>,
 ) -> Vec<Grasp> {
     let k = frame.intrinsics;
     let depth = frame.depth;
@@ -539,6 +746,9 @@ pub fn estimate(
         (2.0 * b.body_radius_m * (b.body_length_m + b.neck_length_m)).max(4.0 * h[0] * h[1]);
     let mut valid = Vec::new();
     let mut invalid = Vec::new();
+    let mut outcomes = vec![RegionOutcome::NotExamined; seg.segments.len()];
+    // Can faces refused at their centre for a wall or a neighbour.
+    let mut deferred = Vec::new();
     for &(top, i) in order.iter().take(cfg.max_candidates) {
         let s = &seg.segments[i];
         // Regions far larger than any object (floor, walls) cannot pass the size checks.
@@ -546,6 +756,7 @@ pub fn estimate(
         if s.pixels.len() as f64
             > MAX_REGION_AREA_FACTOR * max_object_area_m2 * k.fx * k.fy / (z_near * z_near)
         {
+            outcomes[i] = RegionOutcome::Refused(Refusal::TooLarge);
             continue;
         }
         let det_class = frame.detections.and_then(|dets| {
@@ -561,25 +772,47 @@ pub fn estimate(
         let hyp = if want(ObjectClass::Can) {
             try_can(frame, &pts, cfg, sigma_m, s.pixels.len())
         } else {
-            None
+            Err(Refusal::PlaneFit)
         };
         let hyp = match hyp {
-            Some(h) => Some(h),
-            None if want(ObjectClass::Bottle) => try_bottle(frame, &pts, cfg, sigma_m),
-            None => None,
+            Ok(h) => Ok(h),
+            Err(_) if want(ObjectClass::Bottle) => try_bottle(frame, &pts, cfg, sigma_m),
+            Err(r) => Err(r),
         };
-        let Some(h) = hyp else { continue };
-        let check = check_approach(
-            &h.camera_T_grasp,
-            &cfg.gripper,
-            h.half_width_m,
-            h.finger_depth_m,
-            &frame.up_camera,
-            cfg.max_tilt_rad,
-            frame.walls,
-            depth,
-            k,
-        );
+        let h = match hyp {
+            Ok(h) => h,
+            Err(r) => {
+                outcomes[i] = RegionOutcome::Refused(r);
+                continue;
+            }
+        };
+        let check_at = |pose: &Isometry3<f64>| {
+            check_approach(
+                pose,
+                &cfg.gripper,
+                h.half_width_m,
+                h.finger_depth_m,
+                &frame.up_camera,
+                cfg.max_tilt_rad,
+                frame.walls,
+                depth,
+                k,
+            )
+        };
+        let check = check_at(&h.camera_T_grasp);
+        // A wall or a neighbour in the way at the face centre: the cup may
+        // go elsewhere on the face, tried only if no centred grasp clears.
+        if matches!(check, Err(InvalidReason::BinWall | InvalidReason::Clutter)) && h.face.is_some()
+        {
+            deferred.push((
+                i,
+                top,
+                h.camera_T_grasp,
+                h.face,
+                h.half_width_m,
+                h.finger_depth_m,
+            ));
+        }
         let p = Point3::from(h.camera_T_grasp.translation.vector);
         let (u, v) = k.project(&p).unwrap_or((f64::NAN, f64::NAN));
         let grasp = Grasp {
@@ -592,6 +825,7 @@ pub fn estimate(
                 .then_some(2.0 * h.half_width_m + 0.01),
             pixel: [u, v],
         };
+        outcomes[i] = RegionOutcome::Grasp(grasp);
         if grasp.valid {
             valid.push(grasp);
             if valid.len() >= max_grasps {
@@ -600,6 +834,57 @@ pub fn estimate(
         } else if invalid.len() < max_grasps {
             invalid.push(grasp);
         }
+    }
+    if valid.is_empty() {
+        for (i, top, pose, area, half_width_m, finger_depth_m) in deferred {
+            let (Some(area), Gripper::Suction { cup_radius_m, .. }) = (area, cfg.gripper) else {
+                continue;
+            };
+            let n = -(pose.rotation * Vector3::z());
+            let shifted = area.offsets().into_iter().find_map(|(dl, ds)| {
+                let mut pose = pose;
+                pose.translation.vector += area.long_axis * dl + area.short_axis * ds;
+                let q = Point3::from(pose.translation.vector);
+                let clear = area.lip_on_face(frame, &q, &n, cup_radius_m)
+                    && check_approach(
+                        &pose,
+                        &cfg.gripper,
+                        half_width_m,
+                        finger_depth_m,
+                        &frame.up_camera,
+                        cfg.max_tilt_rad,
+                        frame.walls,
+                        depth,
+                        k,
+                    )
+                    .is_ok();
+                clear.then_some(pose)
+            });
+            let Some(pose) = shifted else { continue };
+            let p = Point3::from(pose.translation.vector);
+            let (u, v) = k.project(&p).unwrap_or((f64::NAN, f64::NAN));
+            let grasp = Grasp {
+                class: ObjectClass::Can,
+                camera_T_grasp: pose,
+                valid: true,
+                reason: None,
+                score: top - lowest,
+                opening_width_m: None,
+                pixel: [u, v],
+            };
+            outcomes[i] = RegionOutcome::Grasp(grasp);
+            valid.push(grasp);
+            if valid.len() >= max_grasps {
+                break;
+            }
+        }
+    }
+    if let Some(t) = trace.as_deref_mut() {
+        let mut rank = vec![0; seg.segments.len()];
+        for (r, &(_, i)) in order.iter().enumerate() {
+            rank[i] = r;
+        }
+        *t = Some((seg, outcomes, rank));
     }
     if valid.is_empty() {
         invalid
