@@ -402,8 +402,43 @@ struct FaceSpans<'a, 'f> {
     frame: &'a Frame<'f>,
     centre: Point3<f64>,
     normal: Vector3<f64>,
-    erosion_m: f64,
     tol_m: f64,
+}
+
+/// What the crease test takes off a plane region at `p` along its in-plane
+/// axis `e`, both sides together, metres, for the sides that run along `f`.
+///
+/// The wide test marks a pixel whose neighbour [`segment::WIDE_STEP`]
+/// pixels away along the image x or y lies across the side, so it removes
+/// `BORDER_EROSION_PX · max(|n_x|, |n_y|)` pixels across a side whose image
+/// normal is `n` (fewer across a side running diagonally in the image). On
+/// the face that is longer by the foreshortening of `e` in the image: a face
+/// tilted away from the camera loses more of its length than one seen head-on.
+pub fn border_erosion_m(
+    k: &Intrinsics,
+    p: &Point3<f64>,
+    e: &Vector3<f64>,
+    f: &Vector3<f64>,
+) -> f64 {
+    // Image displacement, pixels per metre, of a step along `v` at `p`.
+    let image = |v: &Vector3<f64>| {
+        Vector2::new(
+            k.fx * (v.x * p.z - p.x * v.z) / (p.z * p.z),
+            k.fy * (v.y * p.z - p.y * v.z) / (p.z * p.z),
+        )
+    };
+    let (ge, gf) = (image(e), image(f));
+    let side_px = segment::BORDER_EROSION_PX;
+    let fallback = 2.0 * side_px * p.z / k.fx;
+    if gf.norm() < 1e-9 {
+        return fallback;
+    }
+    let normal = Vector2::new(-gf.y, gf.x) / gf.norm();
+    let across = ge.dot(&normal).abs();
+    if across < 1e-9 {
+        return fallback;
+    }
+    2.0 * side_px * normal.x.abs().max(normal.y.abs()) / across
 }
 
 impl FaceSpans<'_, '_> {
@@ -453,7 +488,8 @@ impl FaceSpans<'_, '_> {
         full: f64,
     ) -> Option<f64> {
         let (e, lo, hi, f, f0, f1) = span;
-        let measured = hi - lo + self.erosion_m;
+        let erosion_m = border_erosion_m(self.frame.intrinsics, &self.centre, &e, &f);
+        let measured = hi - lo + erosion_m;
         if (measured - full).abs() <= self.tol_m {
             return Some((lo + hi) / 2.0);
         }
@@ -461,12 +497,12 @@ impl FaceSpans<'_, '_> {
             return None;
         }
         // Probes start past the eroded border and the depth step at the occluder.
-        let gap = self.erosion_m + 0.004;
+        let gap = erosion_m + 0.004;
         let hi_side = self.beyond_side(&e, hi + gap, &f, f0, f1);
         let lo_side = self.beyond_side(&e, lo - gap, &f, f0, f1);
         let covered = |s: (usize, usize)| 2 * s.0 > COVER_PROBES;
         let free = |s: (usize, usize)| s.0 == 0 && s.1 == 0;
-        let half_erosion = self.erosion_m / 2.0;
+        let half_erosion = erosion_m / 2.0;
         if covered(hi_side) && free(lo_side) {
             Some(lo - half_erosion + full / 2.0)
         } else if covered(lo_side) && free(hi_side) {
@@ -475,6 +511,74 @@ impl FaceSpans<'_, '_> {
             None
         }
     }
+}
+
+/// Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
+fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let mut p: Vec<Vector2<f64>> = points.to_vec();
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>| {
+        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
+    };
+    let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
+        for q in iter {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(*q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Direction (angle, radians) of the minimum-area rectangle around 2-D points:
+/// one of its sides is collinear with an edge of the convex hull.
+fn min_area_rect_angle(points: &[Vector2<f64>]) -> Option<f64> {
+    let hull = convex_hull(points);
+    if hull.len() < 3 {
+        return None;
+    }
+    let mut best: Option<(f64, f64)> = None;
+    for i in 0..hull.len() {
+        let d = hull[(i + 1) % hull.len()] - hull[i];
+        if d.norm() < 1e-12 {
+            continue;
+        }
+        let u = d / d.norm();
+        let v = Vector2::new(-u.y, u.x);
+        let (mut u0, mut u1, mut v0, mut v1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for q in &hull {
+            let (a, b) = (q.dot(&u), q.dot(&v));
+            u0 = u0.min(a);
+            u1 = u1.max(a);
+            v0 = v0.min(b);
+            v1 = v1.max(b);
+        }
+        let area = (u1 - u0) * (v1 - v0);
+        if best.is_none_or(|b| area < b.0) {
+            best = Some((area, u.y.atan2(u.x)));
+        }
+    }
+    best.map(|b| b.1)
 }
 
 fn try_can(
@@ -510,13 +614,11 @@ fn try_can(
         .iter()
         .map(|p| Vector2::new((p - c).dot(&u0), (p - c).dot(&v0)))
         .collect();
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for q in &xy {
-        sxx += q.x * q.x;
-        sxy += q.x * q.y;
-        syy += q.y * q.y;
-    }
-    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    // The face's sides: those of the smallest rectangle around it (the
+    // principal axes lean towards any missing corner or strip).
+    let Some(angle) = min_area_rect_angle(&xy) else {
+        return Err(Refusal::PlaneFit);
+    };
     let e1 = u0 * angle.cos() + v0 * angle.sin();
     let e2 = n.cross(&e1);
     let (mut a0, mut a1, mut b0, mut b1) = (
@@ -533,15 +635,12 @@ fn try_can(
         b0 = b0.min(t);
         b1 = b1.max(t);
     }
-    // The crease test takes a few border pixels off every side of the face.
-    let erosion_m = 2.0 * segment::BORDER_EROSION_PX * c.z / frame.intrinsics.fx;
     let (len1, len2) = (a1 - a0, b1 - b0);
     let tol = cfg.size_tolerance_m;
     let face = FaceSpans {
         frame,
         centre: c,
         normal: n,
-        erosion_m,
         tol_m: tol,
     };
     let e1_span = (e1, a0, a1, e2, b0, b1);
@@ -556,9 +655,9 @@ fn try_can(
             let sm = face.axis_centre(s, 2.0 * h[0])?;
             Some((l.0, lm, s.0, sm))
         })
-        .ok_or(Refusal::FaceSize {
-            long_m: len1 + erosion_m,
-            short_m: len2 + erosion_m,
+        .ok_or_else(|| Refusal::FaceSize {
+            long_m: len1 + border_erosion_m(frame.intrinsics, &c, &e1, &e2),
+            short_m: len2 + border_erosion_m(frame.intrinsics, &c, &e2, &e1),
         })?;
     // Coverage: an occluded face has fewer pixels than its rectangle implies.
     let k = frame.intrinsics;
