@@ -1195,6 +1195,110 @@ mod tests {
     }
 
     #[test]
+    fn a_can_facing_a_wall_is_grasped_off_centre_on_its_face() {
+        let h = CAN_HALF_EXTENTS_M;
+        // Broad face tilted 30° towards the +y wall, face centre 125 mm from
+        // it: the 250 mm tool along the face normal passes the wall's top
+        // edge too closely from the centre, not from a little uphill.
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -30f64.to_radians());
+        let n = tilt * Vector3::z();
+        let face_centre = Point3::new(0.0, 0.10, 0.07);
+        let centre = face_centre - n * h[2];
+        let objects = vec![SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(Translation3::from(centre.coords), tilt),
+        }];
+        let (view, sensor, walls, cfg) = frame_for(&objects, Gripper::SUCTION);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let truth = view.annotations[0].camera_T_object;
+        let refs = can_references(&truth, &h);
+        // At the face centre the tool meets the wall.
+        let at_centre = check_approach(
+            &refs[0],
+            &cfg.gripper,
+            h[0],
+            h[2],
+            &frame.up_camera,
+            cfg.max_tilt_rad,
+            frame.walls,
+            frame.depth,
+            frame.intrinsics,
+        );
+        assert_eq!(at_centre, Err(InvalidReason::BinWall));
+        let ex = explain(&frame, &cfg, Some(ObjectClass::Can), 1);
+        let g = ex.grasps[0];
+        assert!(g.valid, "{:?}", ex.outcomes);
+        // Same orientation as a reference grasp, the cup on the face off its centre.
+        let best = refs
+            .iter()
+            .min_by(|a, b| {
+                a.rotation
+                    .angle_to(&g.camera_T_grasp.rotation)
+                    .total_cmp(&b.rotation.angle_to(&g.camera_T_grasp.rotation))
+            })
+            .unwrap();
+        assert!(best.rotation.angle_to(&g.camera_T_grasp.rotation) < 1f64.to_radians());
+        let local = truth.inverse() * Point3::from(g.camera_T_grasp.translation.vector);
+        let off = Vector2::new(local.x, local.y).norm();
+        assert!((local.z.abs() - h[2]).abs() < 0.002, "{local}");
+        assert!(off > 0.004, "{local}");
+        let Gripper::Suction { cup_radius_m, .. } = cfg.gripper else {
+            unreachable!()
+        };
+        assert!(local.x.abs() + cup_radius_m < h[0] && local.y.abs() + cup_radius_m < h[1]);
+    }
+
+    #[test]
+    fn the_minimum_area_rectangle_ignores_a_missing_corner() {
+        let (l, w, yaw) = (0.112, 0.072, 0.6f64);
+        let (u, v) = (
+            Vector2::new(yaw.cos(), yaw.sin()),
+            Vector2::new(-yaw.sin(), yaw.cos()),
+        );
+        let mut pts = Vec::new();
+        for i in 0..112 {
+            for j in 0..72 {
+                let (a, b) = (i as f64 * 0.001 - l / 2.0, j as f64 * 0.001 - w / 2.0);
+                // A triangle cut off one corner, as an occluder or holes leave it.
+                if a + b > 0.055 {
+                    continue;
+                }
+                pts.push(u * a + v * b);
+            }
+        }
+        let angle = min_area_rect_angle(&pts).unwrap();
+        let d = (angle - yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
+        let d = d.min(std::f64::consts::FRAC_PI_2 - d);
+        assert!(d < 0.2f64.to_radians(), "{}", angle.to_degrees());
+    }
+
+    #[test]
+    fn border_erosion_grows_with_tilt_and_shrinks_on_a_diagonal_side() {
+        let k = Intrinsics::from_hfov(960, 600, 42.6f64.to_radians());
+        let p = Point3::new(0.0, 0.0, 1.2);
+        let head_on = border_erosion_m(&k, &p, &Vector3::x(), &Vector3::y());
+        let pixel = p.z / k.fx;
+        assert!((head_on - 2.0 * segment::BORDER_EROSION_PX * pixel).abs() < 1e-9);
+        // Tilted 60° about the image y axis: twice as long on the face.
+        let t = 60f64.to_radians();
+        let e = Vector3::new(t.cos(), 0.0, t.sin());
+        let tilted = border_erosion_m(&k, &p, &e, &Vector3::y());
+        assert!(
+            (tilted / head_on - 2.0).abs() < 1e-6,
+            "{}",
+            tilted / head_on
+        );
+        // A side at 45° in the image loses 4/√2 pixels, not 4.
+        let (e, f) = (
+            Vector3::new(1.0, 1.0, 0.0).normalize(),
+            Vector3::new(-1.0, 1.0, 0.0).normalize(),
+        );
+        let diagonal = border_erosion_m(&k, &p, &e, &f);
+        assert!((diagonal / head_on - 0.5f64.sqrt()).abs() < 1e-6);
+    }
+
+    #[test]
     fn a_tool_too_wide_for_the_gap_to_the_wall_is_invalid_with_the_wall_as_reason() {
         let bin = Bin::VALIDATION;
         let mut objects = lone_objects();
