@@ -129,6 +129,8 @@ fn main() {
     // Can runs without an exposed can: category → (runs, valid), and cans per scene.
     let mut hidden: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
     let mut hidden_cans: BTreeMap<usize, usize> = BTreeMap::new();
+    // Those without a valid grasp: the outcome of the most visible can's main region.
+    let mut hidden_why: BTreeMap<String, usize> = BTreeMap::new();
     for i in 0..scenes {
         if only.as_ref().is_some_and(|o| !o.contains(&i)) {
             continue;
@@ -255,8 +257,21 @@ fn main() {
                         )
                     })
                     .collect();
+                // Why the most visible can gives no grasp: its main region's outcome.
+                let why = if valid {
+                    String::new()
+                } else {
+                    cans.iter()
+                        .max_by(|a, b| a.visible_fraction.total_cmp(&b.visible_fraction))
+                        .and_then(|a| overlaps(view, &ex, a.object_index).first().copied())
+                        .map_or("; most visible can in no region".into(), |(seg, _)| {
+                            let o = &ex.outcomes[seg];
+                            *hidden_why.entry(category(o)).or_default() += 1;
+                            format!("; most visible can: {}", describe(o))
+                        })
+                };
                 println!(
-                    "scene {i} can, none exposed ({cat}; valid grasp: {valid}): {} cans [visible/tilt: {}]",
+                    "scene {i} can, none exposed ({cat}; valid grasp: {valid}{why}): {} cans [visible/tilt: {}]",
                     cans.len(),
                     detail.join(" ")
                 );
@@ -284,6 +299,10 @@ fn main() {
     println!("can runs without an exposed can (runs, valid grasps):");
     for (cat, (n, v)) in &hidden {
         println!("  {n:4} ({v} valid)  {cat}");
+    }
+    println!("  without a valid grasp, the most visible can's main region:");
+    for (why, n) in &hidden_why {
+        println!("    {n:4}  {why}");
     }
     println!("  cans per such scene (cans: scenes):");
     for (cans, n) in &hidden_cans {

@@ -222,7 +222,7 @@ impl FaceArea {
 /// Why a region yields no grasp hypothesis (see [`explain`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Refusal {
-    /// Larger than any object ([`MAX_REGION_AREA_FACTOR`]): floor or wall.
+    /// Far larger than any object could appear: floor or wall.
     TooLarge,
     /// No plane fits the region well enough for a can face.
     PlaneFit,
@@ -782,7 +782,7 @@ fn search(
     cfg: &EstimatorConfig,
     class_filter: Option<ObjectClass>,
     max_grasps: usize,
-    mut trace: Option<&mut Option<Trace>>,
+    trace: Option<&mut Option<Trace>>,
 ) -> Vec<Grasp> {
     let k = frame.intrinsics;
     let depth = frame.depth;
@@ -978,7 +978,7 @@ fn search(
             }
         }
     }
-    if let Some(t) = trace.as_deref_mut() {
+    if let Some(t) = trace {
         let mut rank = vec![0; seg.segments.len()];
         for (r, &(_, i)) in order.iter().enumerate() {
             rank[i] = r;
