@@ -513,9 +513,53 @@ impl FaceSpans<'_, '_> {
     }
 }
 
-/// Convex hull of 2-D points, counter-clockwise (Andrew's monotone chain).
+/// Points not strictly inside the octagon of the extremes along x, y, x + y
+/// and x − y (Akl–Toussaint): they cannot be hull vertices, and on a face
+/// region that leaves a few per cent of the points to sort.
+fn hull_candidates(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let dirs = [
+        Vector2::new(1.0, 0.0),
+        Vector2::new(1.0, 1.0),
+        Vector2::new(0.0, 1.0),
+        Vector2::new(-1.0, 1.0),
+        Vector2::new(-1.0, 0.0),
+        Vector2::new(-1.0, -1.0),
+        Vector2::new(0.0, -1.0),
+        Vector2::new(1.0, -1.0),
+    ];
+    // The extreme point in each direction, in angular order: a convex polygon.
+    let mut poly: Vec<Vector2<f64>> = dirs
+        .iter()
+        .filter_map(|d| {
+            points
+                .iter()
+                .max_by(|a, b| a.dot(d).total_cmp(&b.dot(d)))
+                .copied()
+        })
+        .collect();
+    poly.dedup();
+    if poly.len() > 1 && poly[0] == poly[poly.len() - 1] {
+        poly.pop();
+    }
+    if poly.len() < 3 {
+        return points.to_vec();
+    }
+    let inside = |q: &Vector2<f64>| {
+        (0..poly.len()).all(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            (b.x - a.x) * (q.y - a.y) - (b.y - a.y) * (q.x - a.x) > 0.0
+        })
+    };
+    points.iter().filter(|q| !inside(q)).copied().collect()
+}
+
+/// Convex hull of 2-D points, counter-clockwise.
 fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
-    let mut p: Vec<Vector2<f64>> = points.to_vec();
+    monotone_chain(hull_candidates(points))
+}
+
+/// Convex hull by Andrew's monotone chain, counter-clockwise.
+fn monotone_chain(mut p: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
     p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     p.dedup();
     if p.len() < 3 {
@@ -1271,6 +1315,19 @@ mod tests {
         let d = (angle - yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
         let d = d.min(std::f64::consts::FRAC_PI_2 - d);
         assert!(d < 0.2f64.to_radians(), "{}", angle.to_degrees());
+    }
+
+    #[test]
+    fn the_hull_prefilter_keeps_every_hull_vertex() {
+        use rand::Rng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..20 {
+            let pts: Vec<Vector2<f64>> = (0..500)
+                .map(|_| Vector2::new(rng.random_range(-1.0..1.0), rng.random_range(-0.3..0.7)))
+                .collect();
+            assert!(hull_candidates(&pts).len() < pts.len() / 2);
+            assert_eq!(convex_hull(&pts), monotone_chain(pts.clone()));
+        }
     }
 
     #[test]
