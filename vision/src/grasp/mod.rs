@@ -159,6 +159,115 @@ struct Hypothesis {
     camera_T_grasp: Isometry3<f64>,
     half_width_m: f64,
     finger_depth_m: f64,
+    /// For a can face: where else on it a suction cup may go.
+    face: Option<FaceArea>,
+}
+
+/// The part of a can face a suction cup may be placed on, around the face
+/// centre: offsets along the long and short axes that keep the cup's lip on
+/// the measured (visible) face and on the model face with a margin.
+#[derive(Debug, Clone, Copy)]
+struct FaceArea {
+    long_axis: Vector3<f64>,
+    short_axis: Vector3<f64>,
+    /// Allowed offsets of the cup centre along the long axis, metres.
+    long_m: (f64, f64),
+    /// Allowed offsets along the short axis, metres.
+    short_m: (f64, f64),
+    /// Plane distance within which the lip's probes must find the face, metres.
+    tol_m: f64,
+}
+
+/// Margin between the cup's lip and the face's edge, metres.
+const CUP_EDGE_MARGIN_M: f64 = 0.005;
+/// Step of the off-centre cup positions tried on a can face, metres.
+const CUP_OFFSET_STEP_M: f64 = 0.005;
+/// Probes around the cup's lip that must find the face plane.
+const CUP_LIP_PROBES: usize = 12;
+
+impl FaceArea {
+    /// Offsets (long, short) to try, nearest the centre first (the centre excluded).
+    fn offsets(&self) -> Vec<(f64, f64)> {
+        let steps = |(lo, hi): (f64, f64)| -> Vec<f64> {
+            let n0 = (lo / CUP_OFFSET_STEP_M).ceil() as i64;
+            let n1 = (hi / CUP_OFFSET_STEP_M).floor() as i64;
+            (n0..=n1).map(|n| n as f64 * CUP_OFFSET_STEP_M).collect()
+        };
+        let (ls, ss) = (steps(self.long_m), steps(self.short_m));
+        let mut v: Vec<(f64, f64)> = ls
+            .iter()
+            .flat_map(|l| ss.iter().map(move |s| (*l, *s)))
+            .filter(|(l, s)| l.abs() + s.abs() > 1e-9)
+            .collect();
+        v.sort_by(|a, b| a.0.hypot(a.1).total_cmp(&b.0.hypot(b.1)));
+        v
+    }
+
+    /// Whether every probe around a lip of radius `r` centred at `q` finds
+    /// the face plane (through `q`, normal `n`): the cup can seal there.
+    fn lip_on_face(&self, frame: &Frame<'_>, q: &Point3<f64>, n: &Vector3<f64>, r: f64) -> bool {
+        let k = frame.intrinsics;
+        (0..CUP_LIP_PROBES).all(|i| {
+            let a = std::f64::consts::TAU * i as f64 / CUP_LIP_PROBES as f64;
+            let pr = q + (self.long_axis * a.cos() + self.short_axis * a.sin()) * r;
+            let Some((c, row)) = k.pixel_of(&pr) else {
+                return false;
+            };
+            let d = f64::from(frame.depth.at(c, row));
+            d > 0.0 && (k.deproject_pixel(c, row, d) - q).dot(n).abs() < self.tol_m
+        })
+    }
+}
+
+/// Why a region yields no grasp hypothesis (see [`explain`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Refusal {
+    /// Far larger than any object could appear: floor or wall.
+    TooLarge,
+    /// No plane fits the region well enough for a can face.
+    PlaneFit,
+    /// The face's spans do not match the can's (full, or one end covered):
+    /// measured long and short side, metres (erosion included).
+    FaceSize {
+        /// Measured extent along the first principal axis, metres.
+        long_m: f64,
+        /// Measured extent along the second principal axis, metres.
+        short_m: f64,
+    },
+    /// Fewer pixels than the face rectangle implies: something covers it.
+    FaceCoverage {
+        /// Inlier pixels over the rectangle's expected pixels.
+        fraction: f64,
+    },
+    /// No cylinder of the bottle's radius fits the region well enough.
+    CylinderFit,
+    /// The cylinder's length is not the bottle body's, metres measured.
+    BodyLength {
+        /// Measured body length, metres (erosion included).
+        length_m: f64,
+    },
+    /// No clear neck at exactly one end (probe hits at the two ends).
+    Neck {
+        /// Probes that found a neck at the end with more.
+        more: usize,
+        /// Probes at the other end.
+        fewer: usize,
+    },
+}
+
+impl Refusal {
+    /// A short name for reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::TooLarge => "region too large",
+            Self::PlaneFit => "plane fit",
+            Self::FaceSize { .. } => "face size",
+            Self::FaceCoverage { .. } => "face coverage",
+            Self::CylinderFit => "cylinder fit",
+            Self::BodyLength { .. } => "body length",
+            Self::Neck { .. } => "neck",
+        }
+    }
 }
 
 fn frame_from_axes(
@@ -232,12 +341,13 @@ fn try_bottle(
     pts: &[Point3<f64>],
     cfg: &EstimatorConfig,
     sigma_m: f64,
-) -> Option<Hypothesis> {
+) -> Result<Hypothesis, Refusal> {
     let b = &cfg.bottle;
     let inlier = 0.0015 + 3.0 * sigma_m;
-    let fit = fit::fit_cylinder(pts, b.body_radius_m, &(-frame.up_camera), inlier)?;
+    let fit = fit::fit_cylinder(pts, b.body_radius_m, &(-frame.up_camera), inlier)
+        .ok_or(Refusal::CylinderFit)?;
     if fit.rms_m > 0.0006 + 1.5 * sigma_m || fit.inlier_fraction < 0.75 {
-        return None;
+        return Err(Refusal::CylinderFit);
     }
     let (a, c) = (fit.axis, fit.axis_point);
     let (mut t0, mut t1) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -252,7 +362,9 @@ fn try_bottle(
     }
     let erosion_m = 2.0 * segment::BORDER_EROSION_PX * c.z / frame.intrinsics.fx;
     if ((t1 - t0) - (b.body_length_m - erosion_m)).abs() > cfg.size_tolerance_m {
-        return None;
+        return Err(Refusal::BodyLength {
+            length_m: t1 - t0 + erosion_m,
+        });
     }
     let tol = 0.0015 + 3.0 * sigma_m;
     let neck_hi = neck_evidence(frame, &c, &a, t1, 1.0, b, tol);
@@ -260,7 +372,7 @@ fn try_bottle(
     // A flipped bottle is a 180° error: demand a clear neck at one end only.
     let (more, fewer) = (neck_hi.max(neck_lo), neck_hi.min(neck_lo));
     if more < MIN_NECK_PROBES || fewer > MAX_OTHER_END_PROBES {
-        return None;
+        return Err(Refusal::Neck { more, fewer });
     }
     let axis_to_neck = if neck_hi > neck_lo { a } else { -a };
     let centre = c + a * ((t0 + t1) / 2.0);
@@ -269,11 +381,12 @@ fn try_bottle(
     let z = -n_out;
     let y = axis_to_neck;
     let x = y.cross(&z);
-    Some(Hypothesis {
+    Ok(Hypothesis {
         class: ObjectClass::Bottle,
         camera_T_grasp: frame_from_axes(&p, x, y, z),
         half_width_m: b.body_radius_m,
         finger_depth_m: b.body_radius_m,
+        face: None,
     })
 }
 
@@ -289,8 +402,43 @@ struct FaceSpans<'a, 'f> {
     frame: &'a Frame<'f>,
     centre: Point3<f64>,
     normal: Vector3<f64>,
-    erosion_m: f64,
     tol_m: f64,
+}
+
+/// What the crease test takes off a plane region at `p` along its in-plane
+/// axis `e`, both sides together, metres, for the sides that run along `f`.
+///
+/// The wide test marks a pixel whose neighbour [`segment::WIDE_STEP`]
+/// pixels away along the image x or y lies across the side, so it removes
+/// `BORDER_EROSION_PX · max(|n_x|, |n_y|)` pixels across a side whose image
+/// normal is `n` (fewer across a side running diagonally in the image). On
+/// the face that is longer by the foreshortening of `e` in the image: a face
+/// tilted away from the camera loses more of its length than one seen head-on.
+pub fn border_erosion_m(
+    k: &Intrinsics,
+    p: &Point3<f64>,
+    e: &Vector3<f64>,
+    f: &Vector3<f64>,
+) -> f64 {
+    // Image displacement, pixels per metre, of a step along `v` at `p`.
+    let image = |v: &Vector3<f64>| {
+        Vector2::new(
+            k.fx * (v.x * p.z - p.x * v.z) / (p.z * p.z),
+            k.fy * (v.y * p.z - p.y * v.z) / (p.z * p.z),
+        )
+    };
+    let (ge, gf) = (image(e), image(f));
+    let side_px = segment::BORDER_EROSION_PX;
+    let fallback = 2.0 * side_px * p.z / k.fx;
+    if gf.norm() < 1e-9 {
+        return fallback;
+    }
+    let normal = Vector2::new(-gf.y, gf.x) / gf.norm();
+    let across = ge.dot(&normal).abs();
+    if across < 1e-9 {
+        return fallback;
+    }
+    2.0 * side_px * normal.x.abs().max(normal.y.abs()) / across
 }
 
 impl FaceSpans<'_, '_> {
@@ -340,7 +488,8 @@ impl FaceSpans<'_, '_> {
         full: f64,
     ) -> Option<f64> {
         let (e, lo, hi, f, f0, f1) = span;
-        let measured = hi - lo + self.erosion_m;
+        let erosion_m = border_erosion_m(self.frame.intrinsics, &self.centre, &e, &f);
+        let measured = hi - lo + erosion_m;
         if (measured - full).abs() <= self.tol_m {
             return Some((lo + hi) / 2.0);
         }
@@ -348,12 +497,12 @@ impl FaceSpans<'_, '_> {
             return None;
         }
         // Probes start past the eroded border and the depth step at the occluder.
-        let gap = self.erosion_m + 0.004;
+        let gap = erosion_m + 0.004;
         let hi_side = self.beyond_side(&e, hi + gap, &f, f0, f1);
         let lo_side = self.beyond_side(&e, lo - gap, &f, f0, f1);
         let covered = |s: (usize, usize)| 2 * s.0 > COVER_PROBES;
         let free = |s: (usize, usize)| s.0 == 0 && s.1 == 0;
-        let half_erosion = self.erosion_m / 2.0;
+        let half_erosion = erosion_m / 2.0;
         if covered(hi_side) && free(lo_side) {
             Some(lo - half_erosion + full / 2.0)
         } else if covered(lo_side) && free(hi_side) {
@@ -364,18 +513,130 @@ impl FaceSpans<'_, '_> {
     }
 }
 
+/// Points not strictly inside the octagon of the extremes along x, y, x + y
+/// and x − y (Akl–Toussaint): they cannot be hull vertices, and on a face
+/// region that leaves a few per cent of the points to sort.
+fn hull_candidates(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let dirs = [
+        Vector2::new(1.0, 0.0),
+        Vector2::new(1.0, 1.0),
+        Vector2::new(0.0, 1.0),
+        Vector2::new(-1.0, 1.0),
+        Vector2::new(-1.0, 0.0),
+        Vector2::new(-1.0, -1.0),
+        Vector2::new(0.0, -1.0),
+        Vector2::new(1.0, -1.0),
+    ];
+    // The extreme point in each direction, in angular order: a convex polygon.
+    let mut poly: Vec<Vector2<f64>> = dirs
+        .iter()
+        .filter_map(|d| {
+            points
+                .iter()
+                .max_by(|a, b| a.dot(d).total_cmp(&b.dot(d)))
+                .copied()
+        })
+        .collect();
+    poly.dedup();
+    if poly.len() > 1 && poly[0] == poly[poly.len() - 1] {
+        poly.pop();
+    }
+    if poly.len() < 3 {
+        return points.to_vec();
+    }
+    let inside = |q: &Vector2<f64>| {
+        (0..poly.len()).all(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            (b.x - a.x) * (q.y - a.y) - (b.y - a.y) * (q.x - a.x) > 0.0
+        })
+    };
+    points.iter().filter(|q| !inside(q)).copied().collect()
+}
+
+/// Convex hull of 2-D points, counter-clockwise.
+fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    monotone_chain(hull_candidates(points))
+}
+
+/// Convex hull by Andrew's monotone chain, counter-clockwise.
+fn monotone_chain(mut p: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>| {
+        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
+    };
+    let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
+        for q in iter {
+            while hull.len() >= start + 2
+                && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], q) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(*q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Direction (angle, radians) of the minimum-area rectangle around 2-D points:
+/// one of its sides is collinear with an edge of the convex hull.
+fn min_area_rect_angle(points: &[Vector2<f64>]) -> Option<f64> {
+    let hull = convex_hull(points);
+    if hull.len() < 3 {
+        return None;
+    }
+    let mut best: Option<(f64, f64)> = None;
+    for i in 0..hull.len() {
+        let d = hull[(i + 1) % hull.len()] - hull[i];
+        if d.norm() < 1e-12 {
+            continue;
+        }
+        let u = d / d.norm();
+        let v = Vector2::new(-u.y, u.x);
+        let (mut u0, mut u1, mut v0, mut v1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for q in &hull {
+            let (a, b) = (q.dot(&u), q.dot(&v));
+            u0 = u0.min(a);
+            u1 = u1.max(a);
+            v0 = v0.min(b);
+            v1 = v1.max(b);
+        }
+        let area = (u1 - u0) * (v1 - v0);
+        if best.is_none_or(|b| area < b.0) {
+            best = Some((area, u.y.atan2(u.x)));
+        }
+    }
+    best.map(|b| b.1)
+}
+
 fn try_can(
     frame: &Frame<'_>,
     pts: &[Point3<f64>],
     cfg: &EstimatorConfig,
     sigma_m: f64,
     pixel_count: usize,
-) -> Option<Hypothesis> {
+) -> Result<Hypothesis, Refusal> {
     let h = cfg.can_half_extents_m;
-    let (plane, inliers) = fit::fit_plane(pts, 0.0015 + 3.0 * sigma_m)?;
+    let (plane, inliers) = fit::fit_plane(pts, 0.0015 + 3.0 * sigma_m).ok_or(Refusal::PlaneFit)?;
     // A side face merged into the region is shed by the inlier band.
     if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
-        return None;
+        return Err(Refusal::PlaneFit);
     }
     let mut n = plane.normal;
     if n.dot(&frame.up_camera) < 0.0 {
@@ -397,13 +658,11 @@ fn try_can(
         .iter()
         .map(|p| Vector2::new((p - c).dot(&u0), (p - c).dot(&v0)))
         .collect();
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for q in &xy {
-        sxx += q.x * q.x;
-        sxy += q.x * q.y;
-        syy += q.y * q.y;
-    }
-    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    // The face's sides: those of the smallest rectangle around it (the
+    // principal axes lean towards any missing corner or strip).
+    let Some(angle) = min_area_rect_angle(&xy) else {
+        return Err(Refusal::PlaneFit);
+    };
     let e1 = u0 * angle.cos() + v0 * angle.sin();
     let e2 = n.cross(&e1);
     let (mut a0, mut a1, mut b0, mut b1) = (
@@ -420,15 +679,12 @@ fn try_can(
         b0 = b0.min(t);
         b1 = b1.max(t);
     }
-    // The crease test takes a few border pixels off every side of the face.
-    let erosion_m = 2.0 * segment::BORDER_EROSION_PX * c.z / frame.intrinsics.fx;
     let (len1, len2) = (a1 - a0, b1 - b0);
     let tol = cfg.size_tolerance_m;
     let face = FaceSpans {
         frame,
         centre: c,
         normal: n,
-        erosion_m,
         tol_m: tol,
     };
     let e1_span = (e1, a0, a1, e2, b0, b1);
@@ -442,6 +698,10 @@ fn try_can(
             let lm = face.axis_centre(l, 2.0 * h[1])?;
             let sm = face.axis_centre(s, 2.0 * h[0])?;
             Some((l.0, lm, s.0, sm))
+        })
+        .ok_or_else(|| Refusal::FaceSize {
+            long_m: len1 + border_erosion_m(frame.intrinsics, &c, &e1, &e2),
+            short_m: len2 + border_erosion_m(frame.intrinsics, &c, &e2, &e1),
         })?;
     // Coverage: an occluded face has fewer pixels than its rectangle implies.
     let k = frame.intrinsics;
@@ -450,9 +710,33 @@ fn try_can(
     let expected = len1 * len2 / px_area;
     let inlier_pixels = pixel_count as f64 * plane.inlier_fraction;
     if inlier_pixels < 0.88 * expected {
-        return None;
+        return Err(Refusal::FaceCoverage {
+            fraction: inlier_pixels / expected,
+        });
     }
     let p = c + long_axis * long_mid + short_axis * short_mid;
+    // Off-centre cup positions: the lip stays on the measured face (the
+    // eroded inlier spans) and on the model face, with a margin.
+    let face_area = match cfg.gripper {
+        Gripper::Suction { cup_radius_m, .. } => {
+            let reach = cup_radius_m + CUP_EDGE_MARGIN_M;
+            let span = |axis: &Vector3<f64>, mid: f64, half: f64| {
+                let (lo, hi) = if axis == &e1 { (a0, a1) } else { (b0, b1) };
+                (
+                    (lo + reach - mid).max(reach - half),
+                    (hi - reach - mid).min(half - reach),
+                )
+            };
+            Some(FaceArea {
+                long_axis,
+                short_axis,
+                long_m: span(&long_axis, long_mid, h[1]),
+                short_m: span(&short_axis, short_mid, h[0]),
+                tol_m: 0.0015 + 3.0 * sigma_m,
+            })
+        }
+        Gripper::Parallel { .. } => None,
+    };
     let z = -n;
     let y = if long_axis.x >= 0.0 {
         long_axis
@@ -460,11 +744,12 @@ fn try_can(
         -long_axis
     };
     let x = y.cross(&z);
-    Some(Hypothesis {
+    Ok(Hypothesis {
         class: ObjectClass::Can,
         camera_T_grasp: frame_from_axes(&p, x, y, z),
         half_width_m: h[0],
         finger_depth_m: h[2],
+        face: face_area,
     })
 }
 
@@ -477,6 +762,71 @@ pub fn estimate(
     cfg: &EstimatorConfig,
     class_filter: Option<ObjectClass>,
     max_grasps: usize,
+) -> Vec<Grasp> {
+    search(frame, cfg, class_filter, max_grasps, None)
+}
+
+/// What became of one region of the segmentation in [`explain`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RegionOutcome {
+    /// Not examined: beyond [`EstimatorConfig::max_candidates`] from the top
+    /// of the pile, or a valid grasp was found before it.
+    NotExamined,
+    /// No hypothesis of a wanted class.
+    Refused(Refusal),
+    /// A hypothesis, with the approach check's verdict in `valid`/`reason`.
+    Grasp(Grasp),
+}
+
+/// The estimator's work on one frame, region by region, for diagnostics.
+#[derive(Debug, Clone)]
+pub struct Explanation {
+    /// The segmentation the estimator worked on.
+    pub segmentation: segment::Segmentation,
+    /// Per segment (same index): what became of it.
+    pub outcomes: Vec<RegionOutcome>,
+    /// Per segment: its rank from the top of the pile (0 = highest).
+    pub rank: Vec<usize>,
+    /// What [`estimate`] returns for the same arguments.
+    pub grasps: Vec<Grasp>,
+}
+
+/// Runs [`estimate`] and records, per region, why it gave no valid grasp.
+pub fn explain(
+    frame: &Frame<'_>,
+    cfg: &EstimatorConfig,
+    class_filter: Option<ObjectClass>,
+    max_grasps: usize,
+) -> Explanation {
+    let mut trace = None;
+    let grasps = search(frame, cfg, class_filter, max_grasps, Some(&mut trace));
+    let (segmentation, outcomes, rank) = trace.unwrap_or_else(|| {
+        (
+            segment::Segmentation {
+                labels: Vec::new(),
+                segments: Vec::new(),
+            },
+            Vec::new(),
+            Vec::new(),
+        )
+    });
+    Explanation {
+        segmentation,
+        outcomes,
+        rank,
+        grasps,
+    }
+}
+
+/// Segmentation, per-segment outcomes and ranks recorded by [`search`].
+type Trace = (segment::Segmentation, Vec<RegionOutcome>, Vec<usize>);
+
+fn search(
+    frame: &Frame<'_>,
+    cfg: &EstimatorConfig,
+    class_filter: Option<ObjectClass>,
+    max_grasps: usize,
+    trace: Option<&mut Option<Trace>>,
 ) -> Vec<Grasp> {
     let k = frame.intrinsics;
     let depth = frame.depth;
@@ -539,6 +889,9 @@ pub fn estimate(
         (2.0 * b.body_radius_m * (b.body_length_m + b.neck_length_m)).max(4.0 * h[0] * h[1]);
     let mut valid = Vec::new();
     let mut invalid = Vec::new();
+    let mut outcomes = vec![RegionOutcome::NotExamined; seg.segments.len()];
+    // Can faces refused at their centre for a wall or a neighbour.
+    let mut deferred = Vec::new();
     for &(top, i) in order.iter().take(cfg.max_candidates) {
         let s = &seg.segments[i];
         // Regions far larger than any object (floor, walls) cannot pass the size checks.
@@ -546,6 +899,7 @@ pub fn estimate(
         if s.pixels.len() as f64
             > MAX_REGION_AREA_FACTOR * max_object_area_m2 * k.fx * k.fy / (z_near * z_near)
         {
+            outcomes[i] = RegionOutcome::Refused(Refusal::TooLarge);
             continue;
         }
         let det_class = frame.detections.and_then(|dets| {
@@ -561,25 +915,47 @@ pub fn estimate(
         let hyp = if want(ObjectClass::Can) {
             try_can(frame, &pts, cfg, sigma_m, s.pixels.len())
         } else {
-            None
+            Err(Refusal::PlaneFit)
         };
         let hyp = match hyp {
-            Some(h) => Some(h),
-            None if want(ObjectClass::Bottle) => try_bottle(frame, &pts, cfg, sigma_m),
-            None => None,
+            Ok(h) => Ok(h),
+            Err(_) if want(ObjectClass::Bottle) => try_bottle(frame, &pts, cfg, sigma_m),
+            Err(r) => Err(r),
         };
-        let Some(h) = hyp else { continue };
-        let check = check_approach(
-            &h.camera_T_grasp,
-            &cfg.gripper,
-            h.half_width_m,
-            h.finger_depth_m,
-            &frame.up_camera,
-            cfg.max_tilt_rad,
-            frame.walls,
-            depth,
-            k,
-        );
+        let h = match hyp {
+            Ok(h) => h,
+            Err(r) => {
+                outcomes[i] = RegionOutcome::Refused(r);
+                continue;
+            }
+        };
+        let check_at = |pose: &Isometry3<f64>| {
+            check_approach(
+                pose,
+                &cfg.gripper,
+                h.half_width_m,
+                h.finger_depth_m,
+                &frame.up_camera,
+                cfg.max_tilt_rad,
+                frame.walls,
+                depth,
+                k,
+            )
+        };
+        let check = check_at(&h.camera_T_grasp);
+        // A wall or a neighbour in the way at the face centre: the cup may
+        // go elsewhere on the face, tried only if no centred grasp clears.
+        if matches!(check, Err(InvalidReason::BinWall | InvalidReason::Clutter)) && h.face.is_some()
+        {
+            deferred.push((
+                i,
+                top,
+                h.camera_T_grasp,
+                h.face,
+                h.half_width_m,
+                h.finger_depth_m,
+            ));
+        }
         let p = Point3::from(h.camera_T_grasp.translation.vector);
         let (u, v) = k.project(&p).unwrap_or((f64::NAN, f64::NAN));
         let grasp = Grasp {
@@ -592,6 +968,7 @@ pub fn estimate(
                 .then_some(2.0 * h.half_width_m + 0.01),
             pixel: [u, v],
         };
+        outcomes[i] = RegionOutcome::Grasp(grasp);
         if grasp.valid {
             valid.push(grasp);
             if valid.len() >= max_grasps {
@@ -600,6 +977,57 @@ pub fn estimate(
         } else if invalid.len() < max_grasps {
             invalid.push(grasp);
         }
+    }
+    if valid.is_empty() {
+        for (i, top, pose, area, half_width_m, finger_depth_m) in deferred {
+            let (Some(area), Gripper::Suction { cup_radius_m, .. }) = (area, cfg.gripper) else {
+                continue;
+            };
+            let n = -(pose.rotation * Vector3::z());
+            let shifted = area.offsets().into_iter().find_map(|(dl, ds)| {
+                let mut pose = pose;
+                pose.translation.vector += area.long_axis * dl + area.short_axis * ds;
+                let q = Point3::from(pose.translation.vector);
+                let clear = area.lip_on_face(frame, &q, &n, cup_radius_m)
+                    && check_approach(
+                        &pose,
+                        &cfg.gripper,
+                        half_width_m,
+                        finger_depth_m,
+                        &frame.up_camera,
+                        cfg.max_tilt_rad,
+                        frame.walls,
+                        depth,
+                        k,
+                    )
+                    .is_ok();
+                clear.then_some(pose)
+            });
+            let Some(pose) = shifted else { continue };
+            let p = Point3::from(pose.translation.vector);
+            let (u, v) = k.project(&p).unwrap_or((f64::NAN, f64::NAN));
+            let grasp = Grasp {
+                class: ObjectClass::Can,
+                camera_T_grasp: pose,
+                valid: true,
+                reason: None,
+                score: top - lowest,
+                opening_width_m: None,
+                pixel: [u, v],
+            };
+            outcomes[i] = RegionOutcome::Grasp(grasp);
+            valid.push(grasp);
+            if valid.len() >= max_grasps {
+                break;
+            }
+        }
+    }
+    if let Some(t) = trace {
+        let mut rank = vec![0; seg.segments.len()];
+        for (r, &(_, i)) in order.iter().enumerate() {
+            rank[i] = r;
+        }
+        *t = Some((seg, outcomes, rank));
     }
     if valid.is_empty() {
         invalid
@@ -808,6 +1236,123 @@ mod tests {
             best.0 < 0.002 && best.1 < 1.0f64.to_radians(),
             "covered can errors {best:?}"
         );
+    }
+
+    #[test]
+    fn a_can_facing_a_wall_is_grasped_off_centre_on_its_face() {
+        let h = CAN_HALF_EXTENTS_M;
+        // Broad face tilted 30° towards the +y wall, face centre 125 mm from
+        // it: the 250 mm tool along the face normal passes the wall's top
+        // edge too closely from the centre, not from a little uphill.
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -30f64.to_radians());
+        let n = tilt * Vector3::z();
+        let face_centre = Point3::new(0.0, 0.10, 0.07);
+        let centre = face_centre - n * h[2];
+        let objects = vec![SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(Translation3::from(centre.coords), tilt),
+        }];
+        let (view, sensor, walls, cfg) = frame_for(&objects, Gripper::SUCTION);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let truth = view.annotations[0].camera_T_object;
+        let refs = can_references(&truth, &h);
+        // At the face centre the tool meets the wall.
+        let at_centre = check_approach(
+            &refs[0],
+            &cfg.gripper,
+            h[0],
+            h[2],
+            &frame.up_camera,
+            cfg.max_tilt_rad,
+            frame.walls,
+            frame.depth,
+            frame.intrinsics,
+        );
+        assert_eq!(at_centre, Err(InvalidReason::BinWall));
+        let ex = explain(&frame, &cfg, Some(ObjectClass::Can), 1);
+        let g = ex.grasps[0];
+        assert!(g.valid, "{:?}", ex.outcomes);
+        // Same orientation as a reference grasp, the cup on the face off its centre.
+        let best = refs
+            .iter()
+            .min_by(|a, b| {
+                a.rotation
+                    .angle_to(&g.camera_T_grasp.rotation)
+                    .total_cmp(&b.rotation.angle_to(&g.camera_T_grasp.rotation))
+            })
+            .unwrap();
+        assert!(best.rotation.angle_to(&g.camera_T_grasp.rotation) < 1f64.to_radians());
+        let local = truth.inverse() * Point3::from(g.camera_T_grasp.translation.vector);
+        let off = Vector2::new(local.x, local.y).norm();
+        assert!((local.z.abs() - h[2]).abs() < 0.002, "{local}");
+        assert!(off > 0.004, "{local}");
+        let Gripper::Suction { cup_radius_m, .. } = cfg.gripper else {
+            unreachable!()
+        };
+        assert!(local.x.abs() + cup_radius_m < h[0] && local.y.abs() + cup_radius_m < h[1]);
+    }
+
+    #[test]
+    fn the_minimum_area_rectangle_ignores_a_missing_corner() {
+        let (l, w, yaw) = (0.112, 0.072, 0.6f64);
+        let (u, v) = (
+            Vector2::new(yaw.cos(), yaw.sin()),
+            Vector2::new(-yaw.sin(), yaw.cos()),
+        );
+        let mut pts = Vec::new();
+        for i in 0..112 {
+            for j in 0..72 {
+                let (a, b) = (i as f64 * 0.001 - l / 2.0, j as f64 * 0.001 - w / 2.0);
+                // A triangle cut off one corner, as an occluder or holes leave it.
+                if a + b > 0.055 {
+                    continue;
+                }
+                pts.push(u * a + v * b);
+            }
+        }
+        let angle = min_area_rect_angle(&pts).unwrap();
+        let d = (angle - yaw).rem_euclid(std::f64::consts::FRAC_PI_2);
+        let d = d.min(std::f64::consts::FRAC_PI_2 - d);
+        assert!(d < 0.2f64.to_radians(), "{}", angle.to_degrees());
+    }
+
+    #[test]
+    fn the_hull_prefilter_keeps_every_hull_vertex() {
+        use rand::Rng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..20 {
+            let pts: Vec<Vector2<f64>> = (0..500)
+                .map(|_| Vector2::new(rng.random_range(-1.0..1.0), rng.random_range(-0.3..0.7)))
+                .collect();
+            assert!(hull_candidates(&pts).len() < pts.len() / 2);
+            assert_eq!(convex_hull(&pts), monotone_chain(pts.clone()));
+        }
+    }
+
+    #[test]
+    fn border_erosion_grows_with_tilt_and_shrinks_on_a_diagonal_side() {
+        let k = Intrinsics::from_hfov(960, 600, 42.6f64.to_radians());
+        let p = Point3::new(0.0, 0.0, 1.2);
+        let head_on = border_erosion_m(&k, &p, &Vector3::x(), &Vector3::y());
+        let pixel = p.z / k.fx;
+        assert!((head_on - 2.0 * segment::BORDER_EROSION_PX * pixel).abs() < 1e-9);
+        // Tilted 60° about the image y axis: twice as long on the face.
+        let t = 60f64.to_radians();
+        let e = Vector3::new(t.cos(), 0.0, t.sin());
+        let tilted = border_erosion_m(&k, &p, &e, &Vector3::y());
+        assert!(
+            (tilted / head_on - 2.0).abs() < 1e-6,
+            "{}",
+            tilted / head_on
+        );
+        // A side at 45° in the image loses 4/√2 pixels, not 4.
+        let (e, f) = (
+            Vector3::new(1.0, 1.0, 0.0).normalize(),
+            Vector3::new(-1.0, 1.0, 0.0).normalize(),
+        );
+        let diagonal = border_erosion_m(&k, &p, &e, &f);
+        assert!((diagonal / head_on - 0.5f64.sqrt()).abs() < 1e-6);
     }
 
     #[test]
