@@ -33,7 +33,7 @@ pub struct ServojArgs {
 }
 
 impl ServojArgs {
-    /// Streams `traj` to the robot at `rtde` (HOST[:PORT]) and prints the report.
+    /// Streams `traj` to the robot at `rtde` (`HOST[:PORT]`) and prints the report.
     pub fn stream(&self, traj: &Path, rtde: &str) -> anyhow::Result<Report> {
         let options = StreamOptions {
             lookahead_s: self.lookahead_s,

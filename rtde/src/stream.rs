@@ -88,7 +88,7 @@ pub enum StreamError {
     /// The trajectory file is bad.
     #[error(transparent)]
     Trajectory(#[from] TrajectoryError),
-    /// HOST[:PORT] did not parse.
+    /// `HOST[:PORT]` did not parse.
     #[error("bad address {0:?} (expected HOST[:PORT])")]
     Address(String),
     /// No connection.
@@ -261,7 +261,7 @@ fn input_values(
     v
 }
 
-/// Parses HOST[:PORT] (port 30004 by default).
+/// Parses `HOST[:PORT]` (port 30004 by default).
 pub fn parse_address(addr: &str) -> Result<String, StreamError> {
     if addr.is_empty() {
         return Err(StreamError::Address(addr.into()));

@@ -82,7 +82,7 @@ pub struct PortArgs {
     /// Controller on TCP, HOST:PORT.
     #[arg(long)]
     pub tcp: Option<String>,
-    /// A UR robot (or `ballista sim --rtde`) over RTDE, HOST[:PORT]
+    /// A UR robot (or `ballista sim --rtde`) over RTDE, `HOST[:PORT]`
     /// (port 30004 by default): servoj setpoints at the controller rate.
     #[arg(long, value_name = "HOST[:PORT]")]
     pub rtde: Option<String>,
