@@ -4,7 +4,7 @@
 //! is not entirely on one flat face of a parcel that nothing rests on; a
 //! failed pick disturbs the parcel it touched.
 
-use crate::grasp::parcel::{parcel_grasps, ParcelConfig};
+use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
 use crate::scene::objects::Shape;
 use crate::scene::render::{render, RenderObject};
 use crate::scene::{draw_objects, drop_pile, look_at, Preset, Sensor};
@@ -29,6 +29,15 @@ const TOP_VISIBLE_FRACTION: f64 = 0.97;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
 const JUDGE_HEIGHT_M: f64 = 30.0;
 
+/// Radius of the tool tip that pushes parcels over, metres.
+pub const PUSH_TOOL_RADIUS_M: f64 = 0.01;
+/// Length of the push tool's shaft above its tip, metres.
+const PUSH_TOOL_SHAFT_M: f64 = 0.15;
+/// Speed of the push tool, metres per second.
+const PUSH_SPEED_M_S: f64 = 0.15;
+/// Height above the parcel's top at which the push tool starts to come down, metres.
+const PUSH_APPROACH_M: f64 = 0.05;
+
 /// Result of one scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioReport {
@@ -36,14 +45,66 @@ pub struct ScenarioReport {
     pub parcels: usize,
     /// Runs.
     pub runs: usize,
-    /// Mean pick attempts per run.
+    /// Mean grasp attempts (the cup lowered onto a parcel) per run.
     pub average_attempts: f64,
+    /// Mean topple pushes per run (no grasp attempt: no suction point was found).
+    pub average_pushes: f64,
     /// Runs that cleared the table, %.
     pub cleared_pct: f64,
-    /// (attempts − parcels) / parcels, %.
+    /// Failed grasp attempts / parcels, % (the seed's (attempts − parcels) /
+    /// parcels when every run clears).
     pub additional_grasps_pct: f64,
-    /// Parcels picked at the first attempt, %.
+    /// (Failed grasp attempts + topple pushes) / parcels, %.
+    pub additional_actions_pct: f64,
+    /// Parcels picked at their first grasp attempt, % of all parcels.
     pub first_attempt_success_pct: f64,
+    /// Parcels still on the table outside the camera's view when the runs ended.
+    pub left_out_of_view: usize,
+    /// Parcels still in view when the runs ended (the robot gave up or ran
+    /// out of its 3 N + 5 actions).
+    pub left_in_view: usize,
+    /// Failed grasp attempts by the judge's reason.
+    pub failures: FailureCounts,
+}
+
+/// Failed grasp attempts by [`PickFailure`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FailureCounts {
+    /// [`PickFailure::NoParcel`].
+    pub no_parcel: usize,
+    /// [`PickFailure::Covered`].
+    pub covered: usize,
+    /// [`PickFailure::Missed`].
+    pub missed: usize,
+    /// [`PickFailure::OverEdge`].
+    pub over_edge: usize,
+    /// [`PickFailure::NotFlat`].
+    pub not_flat: usize,
+}
+
+impl FailureCounts {
+    fn add(&mut self, f: PickFailure) {
+        match f {
+            PickFailure::NoParcel => self.no_parcel += 1,
+            PickFailure::Covered => self.covered += 1,
+            PickFailure::Missed => self.missed += 1,
+            PickFailure::OverEdge => self.over_edge += 1,
+            PickFailure::NotFlat => self.not_flat += 1,
+        }
+    }
+
+    fn merge(&mut self, o: &Self) {
+        self.no_parcel += o.no_parcel;
+        self.covered += o.covered;
+        self.missed += o.missed;
+        self.over_edge += o.over_edge;
+        self.not_flat += o.not_flat;
+    }
+
+    /// All failed attempts.
+    pub fn total(&self) -> usize {
+        self.no_parcel + self.covered + self.missed + self.over_edge + self.not_flat
+    }
 }
 
 /// Whole clearing report.
@@ -51,12 +112,31 @@ pub struct ScenarioReport {
 pub struct ClearingReport {
     /// Per scenario.
     pub scenarios: Vec<ScenarioReport>,
-    /// Over all scenarios: (attempts − parcels) / parcels, %.
+    /// Over all scenarios: failed grasp attempts / parcels, %.
     pub additional_grasps_pct: f64,
+    /// Over all scenarios: (failed grasp attempts + topple pushes) / parcels, %.
+    pub additional_actions_pct: f64,
     /// Over all scenarios: runs cleared, %.
     pub cleared_pct: f64,
-    /// Over all scenarios: picks that succeeded at the first attempt, %.
+    /// Over all scenarios: parcels picked at their first grasp attempt, %.
     pub first_attempt_success_pct: f64,
+    /// Over all scenarios: failed grasp attempts by reason.
+    pub failures: FailureCounts,
+}
+
+/// Why the ground-truth judge refused a pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PickFailure {
+    /// The suction point is on the table, not on a parcel.
+    NoParcel,
+    /// Something rests on the parcel (less than 97 % of its silhouette seen from above).
+    Covered,
+    /// A ray along the approach through the cup's centre or rim misses the parcel.
+    Missed,
+    /// Part of the cup's rim lands on another face of the parcel.
+    OverEdge,
+    /// The rim is off the face plane by more than 1.5 mm.
+    NotFlat,
 }
 
 /// Judges a pick on the ground truth: the index (into `objects`) of the
@@ -69,12 +149,32 @@ pub fn pick_succeeds(
     world_approach: &Vector3<f64>,
     cup_radius_m: f64,
 ) -> Option<usize> {
+    judge_pick(
+        objects,
+        instance_at_pixel,
+        visible_fraction,
+        world_p,
+        world_approach,
+        cup_radius_m,
+    )
+    .ok()
+}
+
+/// [`pick_succeeds`] with the reason of a refusal.
+pub fn judge_pick(
+    objects: &[(usize, Shape, nalgebra::Isometry3<f64>)],
+    instance_at_pixel: u16,
+    visible_fraction: &[f64],
+    world_p: &Point3<f64>,
+    world_approach: &Vector3<f64>,
+    cup_radius_m: f64,
+) -> Result<usize, PickFailure> {
     if instance_at_pixel == 0 {
-        return None;
+        return Err(PickFailure::NoParcel);
     }
     let idx = instance_at_pixel as usize - 1;
     if visible_fraction[idx] < TOP_VISIBLE_FRACTION {
-        return None;
+        return Err(PickFailure::Covered);
     }
     let (_, shape, world_T_object) = &objects[idx];
     let object_T_world = world_T_object.inverse();
@@ -88,21 +188,34 @@ pub fn pick_succeeds(
     let v = d.cross(&u);
     let p = object_T_world.transform_point(world_p);
     let standoff = 0.05;
-    let centre = shape.ray_hit(&(p - d * standoff), &d)?;
+    let centre = shape
+        .ray_hit(&(p - d * standoff), &d)
+        .ok_or(PickFailure::Missed)?;
     for i in 0..FOOTPRINT_SAMPLES {
         let a = std::f64::consts::TAU * i as f64 / FOOTPRINT_SAMPLES as f64;
         let q = p + (u * a.cos() + v * a.sin()) * cup_radius_m;
-        let hit = shape.ray_hit(&(q - d * standoff), &d)?;
-        if (hit.normal - centre.normal).norm() > 1e-9
-            || (hit.t - centre.t).abs() > FOOTPRINT_FLATNESS_M
-        {
-            return None;
+        let hit = shape
+            .ray_hit(&(q - d * standoff), &d)
+            .ok_or(PickFailure::Missed)?;
+        if (hit.normal - centre.normal).norm() > 1e-9 {
+            return Err(PickFailure::OverEdge);
+        }
+        if (hit.t - centre.t).abs() > FOOTPRINT_FLATNESS_M {
+            return Err(PickFailure::NotFlat);
         }
     }
-    Some(idx)
+    Ok(idx)
 }
 
 /// Runs `runs` clearing runs for each count in `scenarios`.
+///
+/// Each step the robot sees one depth image. With a valid suction point it
+/// makes a grasp attempt, which the ground truth judges ([`judge_pick`]); a
+/// failed attempt disturbs the parcel under the cup. Without one it plans a
+/// [`topple_push`] from the depth image and the tool pushes in the
+/// simulation. A run ends when the robot sees no parcel, finds neither a
+/// grasp nor a push, or has used 3 N + 5 actions; it counts as cleared only
+/// when no parcel is left on the table, in view or not.
 pub fn run(
     scenarios: &[usize],
     runs: usize,
@@ -121,10 +234,15 @@ pub fn run(
     let judge_k =
         crate::camera::Intrinsics::from_hfov(500, 320, 2.0 * (0.55f64 / JUDGE_HEIGHT_M).atan());
     let mut reports = Vec::new();
-    let (mut all_attempts, mut all_parcels, mut all_first, mut all_cleared, mut all_runs) =
-        (0usize, 0usize, 0usize, 0usize, 0usize);
+    let (mut all_attempts, mut all_pushes, mut all_parcels, mut all_picked) =
+        (0usize, 0usize, 0usize, 0usize);
+    let (mut all_first, mut all_cleared, mut all_runs) = (0usize, 0usize, 0usize);
+    let mut all_failures = FailureCounts::default();
     for (si, &n) in scenarios.iter().enumerate() {
-        let (mut attempts_sum, mut cleared, mut first_ok) = (0usize, 0usize, 0usize);
+        let (mut attempts_sum, mut pushes_sum, mut picked_sum) = (0usize, 0usize, 0usize);
+        let (mut cleared, mut first_ok) = (0usize, 0usize);
+        let (mut out_of_view, mut in_view) = (0usize, 0usize);
+        let mut failures = FailureCounts::default();
         for run_i in 0..runs {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream((si * 1000 + run_i) as u64);
@@ -142,11 +260,10 @@ pub fn run(
                 data_m: table,
             };
             let mut remaining: Vec<usize> = (0..items.len()).collect();
-            let mut attempts = 0usize;
+            let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
-            let max_attempts = 3 * n + 5;
-            while !remaining.is_empty() && attempts < max_attempts {
-                attempts += 1;
+            let max_actions = 3 * n + 5;
+            while !remaining.is_empty() && attempts + pushes < max_actions {
                 let objects: Vec<(usize, Shape, nalgebra::Isometry3<f64>)> = remaining
                     .iter()
                     .map(|&i| (i, items[i].1, pile.pose(i).expect("not removed")))
@@ -166,27 +283,28 @@ pub fn run(
                     height: k.height,
                     data_m: data,
                 };
-                let judge = render(&judge_k, &judge_T, None, &robjs);
-                let mut visib = vec![0u32; objects.len()];
-                for id in &judge.instance {
-                    if *id > 0 {
-                        visib[*id as usize - 1] += 1;
-                    }
-                }
-                let vis: Vec<f64> = visib
-                    .iter()
-                    .zip(&judge.full_masks)
-                    .map(|(v, m)| {
-                        if m.is_empty() {
-                            0.0
-                        } else {
-                            f64::from(*v) / m.len() as f64
-                        }
-                    })
-                    .collect();
                 let grasps =
                     parcel_grasps(&depth, &table, &k, &up_camera, cfg, 1).unwrap_or_default();
-                let picked = grasps.first().filter(|g| g.valid).and_then(|g| {
+                if let Some(g) = grasps.first().filter(|g| g.valid) {
+                    attempts += 1;
+                    let judge = render(&judge_k, &judge_T, None, &robjs);
+                    let mut visib = vec![0u32; objects.len()];
+                    for id in &judge.instance {
+                        if *id > 0 {
+                            visib[*id as usize - 1] += 1;
+                        }
+                    }
+                    let vis: Vec<f64> = visib
+                        .iter()
+                        .zip(&judge.full_masks)
+                        .map(|(v, m)| {
+                            if m.is_empty() {
+                                0.0
+                            } else {
+                                f64::from(*v) / m.len() as f64
+                            }
+                        })
+                        .collect();
                     let col = (g.pixel[0] as u32).min(k.width - 1);
                     let row = (g.pixel[1] as u32).min(k.height - 1);
                     let id = r.instance[(row * k.width + col) as usize];
@@ -194,78 +312,117 @@ pub fn run(
                         world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
                     let world_z =
                         world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
-                    pick_succeeds(&objects, id, &vis, &world_p, &world_z, cfg.cup_radius_m)
-                });
-                match picked {
-                    Some(local) => {
-                        let index = objects[local].0;
-                        if !failed_on[index] {
-                            first_ok += 1;
+                    match judge_pick(&objects, id, &vis, &world_p, &world_z, cfg.cup_radius_m) {
+                        Ok(local) => {
+                            let index = objects[local].0;
+                            if !failed_on[index] {
+                                first_ok += 1;
+                            }
+                            pile.remove(index);
+                            remaining.retain(|i| *i != index);
                         }
-                        pile.remove(index);
-                        remaining.retain(|i| *i != index);
+                        Err(why) => {
+                            failures.add(why);
+                            // The cup pressing on a parcel it cannot hold disturbs it.
+                            if id > 0 {
+                                let touched = objects[id as usize - 1].0;
+                                failed_on[touched] = true;
+                                let a = rng.random_range(0.0..std::f64::consts::TAU);
+                                pile.nudge(
+                                    touched,
+                                    Vector3::new(0.3 * a.cos(), 0.3 * a.sin(), 0.5),
+                                );
+                            }
+                        }
                     }
-                    None => {
-                        // A failed pick disturbs the parcel under the cup (or the top one).
-                        let touched = grasps
-                            .first()
-                            .map(|g| {
-                                let col = (g.pixel[0] as u32).min(k.width - 1);
-                                let row = (g.pixel[1] as u32).min(k.height - 1);
-                                r.instance[(row * k.width + col) as usize]
-                            })
-                            .filter(|id| *id > 0)
-                            .map(|id| objects[id as usize - 1].0)
-                            .unwrap_or(remaining[rng.random_range(0..remaining.len())]);
-                        failed_on[touched] = true;
-                        let a = rng.random_range(0.0..std::f64::consts::TAU);
-                        pile.nudge(touched, Vector3::new(0.3 * a.cos(), 0.3 * a.sin(), 0.5));
-                    }
+                } else if let Ok(Some(push)) =
+                    topple_push(&depth, &table, &k, &up_camera, cfg, PUSH_TOOL_RADIUS_M)
+                {
+                    pushes += 1;
+                    let contact = world_T_camera * push.start;
+                    let dir = world_T_camera.rotation * push.direction;
+                    let above = contact
+                        + Vector3::z() * (push.top_height_m - contact.z + PUSH_APPROACH_M).max(0.0);
+                    let end = contact + dir * push.travel_m;
+                    pile.push_with_tool(
+                        &[above, contact, end, end + Vector3::z() * PUSH_APPROACH_M],
+                        PUSH_TOOL_RADIUS_M,
+                        PUSH_TOOL_SHAFT_M,
+                        PUSH_SPEED_M_S,
+                    );
+                } else {
+                    // The robot sees no parcel, or none it can grasp or push.
+                    break;
                 }
                 pile.settle(10);
             }
             attempts_sum += attempts;
+            pushes_sum += pushes;
+            picked_sum += n - remaining.len();
             if remaining.is_empty() {
                 cleared += 1;
+            }
+            for &i in &remaining {
+                let c = camera_T_world
+                    * Point3::from(pile.pose(i).expect("not removed").translation.vector);
+                if k.pixel_of(&c).is_some() {
+                    in_view += 1;
+                } else {
+                    out_of_view += 1;
+                }
             }
             progress();
         }
         let parcels_total = n * runs;
         all_attempts += attempts_sum;
+        all_pushes += pushes_sum;
         all_parcels += parcels_total;
+        all_picked += picked_sum;
         all_first += first_ok;
         all_cleared += cleared;
         all_runs += runs;
+        all_failures.merge(&failures);
+        let failed = attempts_sum - picked_sum;
         reports.push(ScenarioReport {
             parcels: n,
             runs,
             average_attempts: attempts_sum as f64 / runs as f64,
+            average_pushes: pushes_sum as f64 / runs as f64,
             cleared_pct: 100.0 * cleared as f64 / runs as f64,
-            additional_grasps_pct: 100.0 * (attempts_sum as f64 - parcels_total as f64)
-                / parcels_total as f64,
+            additional_grasps_pct: 100.0 * failed as f64 / parcels_total as f64,
+            additional_actions_pct: 100.0 * (failed + pushes_sum) as f64 / parcels_total as f64,
             first_attempt_success_pct: 100.0 * first_ok as f64 / parcels_total as f64,
+            left_out_of_view: out_of_view,
+            left_in_view: in_view,
+            failures,
         });
     }
+    let all_failed = all_attempts - all_picked;
+    let per = |x: usize| 100.0 * x as f64 / all_parcels.max(1) as f64;
     ClearingReport {
         scenarios: reports,
-        additional_grasps_pct: 100.0 * (all_attempts as f64 - all_parcels as f64)
-            / all_parcels.max(1) as f64,
+        additional_grasps_pct: per(all_failed),
+        additional_actions_pct: per(all_failed + all_pushes),
         cleared_pct: 100.0 * all_cleared as f64 / all_runs.max(1) as f64,
-        first_attempt_success_pct: 100.0 * all_first as f64 / all_parcels.max(1) as f64,
+        first_attempt_success_pct: per(all_first),
+        failures: all_failures,
     }
 }
 
 /// The report as a Table 5.1-style text table.
 pub fn format_table(r: &ClearingReport) -> String {
     let mut s = format!(
-        "{:>8} {:>5} {:>14} {:>14} {:>10} {:>12} {:>14}\n",
+        "{:>8} {:>5} {:>13} {:>13} {:>11} {:>10} {:>13} {:>10} {:>12} {:>10}\n",
         "parcels",
         "runs",
         "avg attempts",
-        "seed Tab. 5.1",
+        "seed Tab 5.1",
+        "avg pushes",
         "cleared %",
         "additional %",
-        "first-try %"
+        "actions %",
+        "first-try %",
+        "left in/out"
     );
     for sc in &r.scenarios {
         let seed = SCENARIO_PARCELS
@@ -274,19 +431,32 @@ pub fn format_table(r: &ClearingReport) -> String {
             .map(|i| format!("{:.1}", SEED_AVERAGE_ATTEMPTS[i]))
             .unwrap_or_else(|| "-".into());
         s.push_str(&format!(
-            "{:>8} {:>5} {:>14.2} {:>14} {:>10.1} {:>12.2} {:>14.1}\n",
+            "{:>8} {:>5} {:>13.2} {:>13} {:>11.2} {:>10.1} {:>13.2} {:>10.2} {:>12.1} {:>10}\n",
             sc.parcels,
             sc.runs,
             sc.average_attempts,
             seed,
+            sc.average_pushes,
             sc.cleared_pct,
             sc.additional_grasps_pct,
-            sc.first_attempt_success_pct
+            sc.additional_actions_pct,
+            sc.first_attempt_success_pct,
+            format!("{}/{}", sc.left_in_view, sc.left_out_of_view)
         ));
     }
     s.push_str(&format!(
-        "overall: {:.2} % additional grasps (seed 4.37 %), {:.1} % cleared (seed 100 %), {:.1} % first-attempt (seed 94.1 %)\n",
-        r.additional_grasps_pct, r.cleared_pct, r.first_attempt_success_pct
+        "overall: {:.2} % additional grasps (seed 4.37 %), {:.2} % additional actions (grasps + pushes), {:.1} % cleared (seed 100 %), {:.1} % first-attempt (seed 94.1 %)\n",
+        r.additional_grasps_pct, r.additional_actions_pct, r.cleared_pct, r.first_attempt_success_pct
+    ));
+    let f = &r.failures;
+    s.push_str(&format!(
+        "failed grasp attempts: {} (covered {}, over an edge {}, not flat {}, ray missed {}, on the table {})\n",
+        f.total(),
+        f.covered,
+        f.over_edge,
+        f.not_flat,
+        f.missed,
+        f.no_parcel
     ));
     s
 }

@@ -85,15 +85,22 @@ pub fn covered_fraction(depth: &DepthImage, labels: &[u32], id: u32, pixels: &[u
     }
 }
 
-/// Best suction grasps on parcels, from the top parcel down (valid ones first).
-pub fn parcel_grasps(
+/// What both parcel-mode planners derive from the depth and table images.
+struct Prepared {
+    /// Expected depth noise σ at the table, metres.
+    sigma: f64,
+    /// Cup radius in pixels at the table.
+    cup_px: f64,
+    /// Segments of the parcel mask.
+    seg: segment::Segmentation,
+}
+
+fn prepare(
     depth: &DepthImage,
     table: &DepthImage,
     k: &Intrinsics,
-    up_camera: &Vector3<f64>,
     cfg: &ParcelConfig,
-    max_grasps: usize,
-) -> Result<Vec<Grasp>, VisionError> {
+) -> Result<Prepared, VisionError> {
     if table.width != depth.width || table.height != depth.height {
         return Err(VisionError::Depth(format!(
             "table image is {}x{} but the depth image is {}x{}",
@@ -126,6 +133,19 @@ pub fn parcel_grasps(
     let cup_px = cfg.cup_radius_m * k.fx / z_ref;
     let min_pixels = (std::f64::consts::PI * cup_px * cup_px) as usize;
     let seg = segment::segment(depth, jump, &crease, min_pixels.max(10), Some(&mask));
+    Ok(Prepared { sigma, cup_px, seg })
+}
+
+/// Best suction grasps on parcels, from the top parcel down (valid ones first).
+pub fn parcel_grasps(
+    depth: &DepthImage,
+    table: &DepthImage,
+    k: &Intrinsics,
+    up_camera: &Vector3<f64>,
+    cfg: &ParcelConfig,
+    max_grasps: usize,
+) -> Result<Vec<Grasp>, VisionError> {
+    let Prepared { sigma, cup_px, seg } = prepare(depth, table, k, cfg)?;
     let w = depth.width;
     let point = |i: u32| k.deproject_pixel(i % w, i / w, f64::from(depth.data_m[i as usize]));
     let mut order: Vec<(f64, usize)> = seg
@@ -269,6 +289,332 @@ pub fn parcel_grasps(
     Ok(out)
 }
 
+/// Height band under a segment's highest point that counts as its top face, metres.
+const TOP_BAND_M: f64 = 0.006;
+/// Smallest share of a segment's pixels in its top band: a top face, not a side wall.
+const MIN_TOP_SHARE: f64 = 0.5;
+/// Smallest height / top-width ratio of a parcel worth toppling.
+const MIN_TOPPLE_RATIO: f64 = 1.0;
+/// How far below the top the tool touches the parcel's side, metres.
+pub const PUSH_BELOW_TOP_M: f64 = 0.01;
+/// Height above the table that counts as an obstacle for the tool or the falling parcel, metres.
+const OBSTACLE_HEIGHT_M: f64 = 0.005;
+/// How far past the parcel's far side the tool's push ends, metres.
+const PUSH_OVERSHOOT_M: f64 = 0.03;
+/// Gap between the tool and the parcel's side where the tool comes down, metres.
+pub const TOOL_GAP_M: f64 = 0.008;
+/// Clearance the tool needs around it while it comes down, metres.
+const TOOL_CLEARANCE_M: f64 = 0.003;
+/// Push directions tried, degrees from straight across the top face's long axis.
+const PUSH_ANGLES_DEG: [f64; 3] = [0.0, 30.0, 50.0];
+/// How far beyond the top face's front edge a seen point still counts as
+/// the parcel's own side, metres.
+const OWN_SIDE_M: f64 = 0.01;
+/// Free table wanted beyond a parcel's height for it to fall on, metres.
+const FALL_MARGIN_M: f64 = 0.03;
+/// Longest free run looked for beside a parcel, metres.
+const MAX_FREE_RUN_M: f64 = 0.25;
+
+/// A push that topples a parcel standing on a narrow face, planned from the
+/// depth image and the calibration table depth alone. The tool comes down
+/// beside the parcel's top face, touches its side [`PUSH_BELOW_TOP_M`] under
+/// the top and moves horizontally across the face's short axis, so the
+/// parcel tips over onto a broad face.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TopplePush {
+    /// Where the tool tip comes down beside the parcel, [`TOOL_GAP_M`] from
+    /// its side and [`PUSH_BELOW_TOP_M`] under its top, camera frame, metres.
+    pub start: Point3<f64>,
+    /// Horizontal unit push direction, camera frame.
+    pub direction: Vector3<f64>,
+    /// How far the tip then moves horizontally, metres.
+    pub travel_m: f64,
+    /// Height of the parcel's top above the table, metres.
+    pub top_height_m: f64,
+    /// Width of its top face along the push, metres.
+    pub top_width_m: f64,
+    /// Length of its top face across the push (the long axis), metres.
+    pub top_length_m: f64,
+    /// Free table beyond the parcel in the push direction, metres (at most 0.25 m).
+    pub free_run_m: f64,
+    /// Pixel of the top face's centre.
+    pub pixel: [f64; 2],
+}
+
+/// One candidate push direction of a parcel.
+struct PushChoice {
+    /// Preference: free run (up to what the parcel needs) and a bias inwards.
+    key: f64,
+    /// Horizontal unit direction, camera frame.
+    dir: Vector3<f64>,
+    /// Where the tool comes down, camera frame.
+    start: Point3<f64>,
+    /// Width of the top face along `dir`, metres.
+    across: f64,
+    /// Free table beyond the face along `dir`, metres.
+    free: f64,
+}
+
+/// Long and short axes of 2-D points: (mean, long axis unit vector).
+pub fn principal_axis_2d(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p[0] / n, a.1 + p[1] / n));
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let (dx, dy) = (p[0] - mx, p[1] - my);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    // Angle of the largest eigenvector of [[sxx, sxy], [sxy, syy]].
+    let a = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some(([mx, my], [a.cos(), a.sin()]))
+}
+
+/// Plans a [`TopplePush`] for the parcel that stands tallest relative to its
+/// top face's width (a parcel on an edge or a narrow face), for when no
+/// suction point is left. The top face's long axis comes from the principal
+/// axes of its pixels; the push goes along the short axis, to the side with
+/// more free table before the image border or another parcel, from a start
+/// where the tool (radius `tool_radius_m`) comes down clear of everything.
+/// `None` when no parcel is visible or none stands taller than its top is wide.
+pub fn topple_push(
+    depth: &DepthImage,
+    table: &DepthImage,
+    k: &Intrinsics,
+    up_camera: &Vector3<f64>,
+    cfg: &ParcelConfig,
+    tool_radius_m: f64,
+) -> Result<Option<TopplePush>, VisionError> {
+    let Prepared { seg, .. } = prepare(depth, table, k, cfg)?;
+    let up = up_camera.normalize();
+    let helper = if up.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = up.cross(&helper).normalize();
+    let e2 = up.cross(&e1);
+    let (w, h) = (depth.width, depth.height);
+    let height_at = |i: usize| -> Option<f64> {
+        let (z, t) = (depth.data_m[i], table.data_m[i]);
+        if z <= 0.0 || t <= 0.0 {
+            return None;
+        }
+        let (c, r) = (i as u32 % w, i as u32 / w);
+        let p = k.deproject_pixel(c, r, f64::from(z));
+        let q = k.deproject_pixel(c, r, f64::from(t));
+        Some((p - q).dot(&up))
+    };
+    // Whether anything seen in the depth image lies inside the vertical
+    // column the tool sweeps when it comes down to `tip` (camera frame),
+    // higher than `OBSTACLE_HEIGHT_M` under the tip.
+    let column_blocked = |tip: &Point3<f64>, tip_h: f64| -> bool {
+        let Some((c0, r0)) = k.pixel_of(tip) else {
+            return true;
+        };
+        let reach = (tool_radius_m + TOOL_CLEARANCE_M) * 3.0;
+        let rp = (reach * k.fx / tip.z).ceil() as i64 + 2;
+        let top = tip + up * 0.3;
+        let (c1, r1) = k
+            .project(&top)
+            .map(|(u, v)| (u as i64, v as i64))
+            .unwrap_or((i64::from(c0), i64::from(r0)));
+        let (cmin, cmax) = (i64::from(c0).min(c1) - rp, i64::from(c0).max(c1) + rp);
+        let (rmin, rmax) = (i64::from(r0).min(r1) - rp, i64::from(r0).max(r1) + rp);
+        for r in rmin.max(0)..=rmax.min(i64::from(h) - 1) {
+            for c in cmin.max(0)..=cmax.min(i64::from(w) - 1) {
+                let i = (r as u32 * w + c as u32) as usize;
+                let Some(v) = height_at(i) else {
+                    continue;
+                };
+                if v < tip_h - OBSTACLE_HEIGHT_M {
+                    continue;
+                }
+                let p = k.deproject_pixel(c as u32, r as u32, f64::from(depth.data_m[i]));
+                let rel = p - tip;
+                let horizontal = rel - up * rel.dot(&up);
+                if horizontal.norm() < tool_radius_m + TOOL_CLEARANCE_M {
+                    return true;
+                }
+            }
+        }
+        false
+    };
+    let mut best: Option<(f64, TopplePush)> = None;
+    for (si, s) in seg.segments.iter().enumerate() {
+        let pts: Vec<(f64, Point3<f64>)> = s
+            .pixels
+            .iter()
+            .filter_map(|&p| {
+                let v = height_at(p as usize)?;
+                let z = f64::from(depth.data_m[p as usize]);
+                Some((v, k.deproject_pixel(p % w, p / w, z)))
+            })
+            .collect();
+        if pts.len() < 10 {
+            continue;
+        }
+        let mut hs: Vec<f64> = pts.iter().map(|p| p.0).collect();
+        hs.sort_by(f64::total_cmp);
+        let top = hs[(hs.len() - 1) * 98 / 100];
+        let band: Vec<&(f64, Point3<f64>)> =
+            pts.iter().filter(|p| p.0 >= top - TOP_BAND_M).collect();
+        if band.len() < 10 {
+            continue;
+        }
+        // Most of a top face lies in the band; a steep face (a side wall, or
+        // a parcel leaning on another) reaches it only along its upper edge.
+        let top_face = band.len() as f64 >= MIN_TOP_SHARE * pts.len() as f64;
+        let flat: Vec<[f64; 2]> = band
+            .iter()
+            .map(|p| [p.1.coords.dot(&e1), p.1.coords.dot(&e2)])
+            .collect();
+        let Some((m, a)) = principal_axis_2d(&flat) else {
+            continue;
+        };
+        let b = [-a[1], a[0]];
+        let extent = |ax: [f64; 2]| {
+            let (lo, hi) = flat
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, p| {
+                    let t = (p[0] - m[0]) * ax[0] + (p[1] - m[1]) * ax[1];
+                    (acc.0.min(t), acc.1.max(t))
+                });
+            (lo, hi)
+        };
+        let pixel_m = f64::from(s.min_depth_m) / k.fx;
+        let (blo, bhi) = extent(b);
+        let (alo, ahi) = extent(a);
+        let width = bhi - blo + pixel_m;
+        let length = ahi - alo + pixel_m;
+        let ratio = top / width;
+        if top_face && ratio < MIN_TOPPLE_RATIO {
+            continue;
+        }
+        // Centre of the top face (camera frame) and its height above the table.
+        let n = band.len() as f64;
+        let centre = Point3::from(
+            band.iter()
+                .fold(Vector3::zeros(), |acc, p| acc + p.1.coords)
+                / n,
+        );
+        let centre_h = band.iter().map(|p| p.0).sum::<f64>() / n;
+        let b3 = (e1 * b[0] + e2 * b[1]).normalize();
+        let contact_h = (top - PUSH_BELOW_TOP_M).max(top / 2.0);
+        let a3 = up.cross(&b3);
+        // Extent of the top band behind and ahead of the centre along `dir`.
+        let reach = |dir: &Vector3<f64>| {
+            band.iter().fold((0.0f64, 0.0f64), |acc, p| {
+                let t = (p.1 - centre).dot(dir);
+                (acc.0.max(-t), acc.1.max(t))
+            })
+        };
+        let mut choice: Option<PushChoice> = None;
+        // Straight across the long axis first; if the tool cannot come down
+        // on either side, across at an angle (still tipping the parcel over).
+        for angle in PUSH_ANGLES_DEG {
+            if choice.is_some() {
+                break;
+            }
+            let (sa, ca) = angle.to_radians().sin_cos();
+            for dir in [
+                b3 * ca + a3 * sa,
+                -(b3 * ca + a3 * sa),
+                b3 * ca - a3 * sa,
+                -(b3 * ca - a3 * sa),
+            ]
+            .into_iter()
+            .take(if angle == 0.0 { 2 } else { 4 })
+            {
+                // Distances from the centre to the face's back edge (where the
+                // tool comes down) and to its front edge.
+                let (back, front) = reach(&dir);
+                let start = centre
+                    - dir * (back + tool_radius_m + TOOL_GAP_M)
+                    - up * (centre_h - contact_h);
+                if column_blocked(&start, contact_h) {
+                    continue;
+                }
+                // Free table beyond the face in the push direction, at table level.
+                let base = centre - up * centre_h;
+                let mut free = 0.0;
+                let mut d = front + 0.002;
+                while free < MAX_FREE_RUN_M {
+                    let q = base + dir * d;
+                    let Some((c, r)) = k.pixel_of(&q) else {
+                        break;
+                    };
+                    let i = (r * w + c) as usize;
+                    // Something standing on the table there, unless it is
+                    // this parcel's own side seen in perspective.
+                    if seg.labels[i] != si as u32
+                        && height_at(i).is_some_and(|v| v > OBSTACLE_HEIGHT_M)
+                        && (k.deproject_pixel(c, r, f64::from(depth.data_m[i])) - centre).dot(&dir)
+                            > front + OWN_SIDE_M
+                    {
+                        break;
+                    }
+                    free += 0.002;
+                    d += 0.002;
+                }
+                // Enough free table for the parcel to fall on (its height and
+                // a margin) is all that counts; among such sides, or when
+                // neither has it, the one towards the optical axis, away
+                // from the edge of the view.
+                let inward = -(centre.coords - up * centre.coords.dot(&up))
+                    .try_normalize(1e-9)
+                    .map_or(0.0, |c| c.dot(&dir));
+                let key = free.min(top + FALL_MARGIN_M) + 0.01 * inward;
+                if choice.as_ref().is_none_or(|c| key > c.key) {
+                    choice = Some(PushChoice {
+                        key,
+                        dir,
+                        start,
+                        across: back + front,
+                        free,
+                    });
+                }
+            }
+        }
+        let Some(PushChoice {
+            dir,
+            start,
+            across,
+            free,
+            ..
+        }) = choice
+        else {
+            continue;
+        };
+        // Parcels standing on a narrow face first; a steep face's upper edge
+        // (pushed across, to tip a leaning parcel over) only when none is left.
+        let score = (free / top).min(1.0) + if top_face { ratio } else { -10.0 };
+        if best.as_ref().is_none_or(|b| score > b.0) {
+            let (u, v) = k.project(&centre).unwrap_or((0.0, 0.0));
+            best = Some((
+                score,
+                TopplePush {
+                    start,
+                    direction: dir,
+                    travel_m: TOOL_GAP_M + across + PUSH_OVERSHOOT_M,
+                    top_height_m: top,
+                    top_width_m: width,
+                    top_length_m: length,
+                    free_run_m: free,
+                    pixel: [u, v],
+                },
+            ));
+        }
+    }
+    Ok(best.map(|b| b.1))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -316,5 +662,121 @@ mod tests {
         let d = DepthImage::empty(k.width, k.height);
         let t = DepthImage::empty(32, 24);
         assert!(parcel_grasps(&d, &t, &k, &(-Vector3::z()), &ParcelConfig::default(), 1).is_err());
+    }
+
+    /// Depth and table images of boxes on the table, seen from 1.25 m above.
+    fn frame(
+        boxes: &[([f64; 3], Isometry3<f64>)],
+    ) -> (Intrinsics, Isometry3<f64>, DepthImage, DepthImage) {
+        let k = Sensor::zivid().with_width(960).intrinsics;
+        let world_T_camera = look_at(&Point3::new(0.0, 0.0, 1.25), &Point3::origin());
+        let shapes: Vec<Shape> = boxes
+            .iter()
+            .map(|(h, _)| Shape::Cuboid { half_extents_m: *h })
+            .collect();
+        let objs: Vec<RenderObject<'_>> = shapes
+            .iter()
+            .zip(boxes)
+            .map(|(s, (_, p))| RenderObject {
+                shape: s,
+                world_T_object: *p,
+            })
+            .collect();
+        let table = render(&k, &world_T_camera, None, &[]);
+        let scene = render(&k, &world_T_camera, None, &objs);
+        (
+            k,
+            world_T_camera,
+            DepthImage::from_vec(k.width, k.height, scene.depth_m).unwrap(),
+            DepthImage::from_vec(k.width, k.height, table.depth_m).unwrap(),
+        )
+    }
+
+    #[test]
+    fn the_principal_axis_of_points_along_a_line_is_that_line() {
+        let (s, c) = 30f64.to_radians().sin_cos();
+        let pts: Vec<[f64; 2]> = (0..50)
+            .map(|i| {
+                let t = f64::from(i) * 0.01 - 0.25;
+                let n = if i % 2 == 0 { 0.002 } else { -0.002 };
+                [1.0 + t * c - n * s, 2.0 + t * s + n * c]
+            })
+            .collect();
+        let (m, a) = principal_axis_2d(&pts).unwrap();
+        assert!(
+            (m[0] - 1.0).abs() < 0.01 && (m[1] - 2.0).abs() < 0.01,
+            "{m:?}"
+        );
+        assert!((a[0] * c + a[1] * s).abs() > 0.9999, "{a:?}");
+        assert!(principal_axis_2d(&pts[..2]).is_none());
+    }
+
+    /// A 160 × 24 × 100 mm box standing on its narrow face, turned 30° about
+    /// the vertical, with a low flat box 70 mm away on one side.
+    #[test]
+    fn a_parcel_on_edge_has_no_suction_point_and_is_pushed_over_across_its_top_face() {
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians());
+        let long = yaw * Vector3::x();
+        let across = yaw * Vector3::y();
+        let centre = Vector3::new(0.05, 0.02, 0.05);
+        let edge = (
+            [0.08, 0.012, 0.05],
+            Isometry3::from_parts(centre.into(), yaw),
+        );
+        let low_centre = centre + across * 0.13;
+        let low = (
+            [0.05, 0.05, 0.01],
+            Isometry3::from_parts(Translation3::new(low_centre.x, low_centre.y, 0.01), yaw),
+        );
+        for boxes in [vec![edge], vec![edge, low]] {
+            let (k, world_T_camera, depth, table) = frame(&boxes);
+            let up = world_T_camera.inverse().rotation * Vector3::z();
+            let cfg = ParcelConfig::default();
+            let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 1).unwrap();
+            // The low box offers a grasp; the box on edge does not.
+            assert_eq!(
+                grasps.iter().any(|g| g.valid),
+                boxes.len() == 2,
+                "{grasps:?}"
+            );
+            let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01)
+                .unwrap()
+                .expect("a push");
+            let dir = world_T_camera.rotation * push.direction;
+            assert!(dir.z.abs() < 1e-9, "{dir}");
+            assert!(dir.dot(&long).abs() < 0.05, "{dir} vs long axis {long}");
+            assert!((push.top_height_m - 0.1).abs() < 0.004, "{push:?}");
+            // Narrower than 24 mm by the edge pixels no segment takes.
+            assert!((push.top_width_m - 0.021).abs() < 0.005, "{push:?}");
+            assert!((push.top_length_m - 0.16).abs() < 0.01, "{push:?}");
+            // The tool comes down behind the box, under its top, and ends past it.
+            let start = world_T_camera * push.start;
+            let rel = start.coords - centre;
+            assert!(rel.dot(&dir) < -0.012 - 0.01, "{start}");
+            assert!(
+                (start.z - (0.1 - PUSH_BELOW_TOP_M)).abs() < 0.004,
+                "{start}"
+            );
+            assert!(push.travel_m > push.top_width_m + TOOL_GAP_M, "{push:?}");
+            if boxes.len() == 2 {
+                // Away from the low box, towards the free table.
+                assert!(dir.dot(&across) < -0.99, "{dir}");
+                assert!(push.free_run_m > 0.2, "{push:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_broad_flat_parcel_is_not_pushed() {
+        let (k, world_T_camera, depth, table) =
+            frame(&[([0.1, 0.07, 0.03], Isometry3::translation(0.0, 0.0, 0.03))]);
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let cfg = ParcelConfig::default();
+        assert!(topple_push(&depth, &table, &k, &up, &cfg, 0.01)
+            .unwrap()
+            .is_none());
+        assert!(topple_push(&table, &table, &k, &up, &cfg, 0.01)
+            .unwrap()
+            .is_none());
     }
 }

@@ -1,7 +1,7 @@
 //! Dropping objects into the bin with rapier3d until they come to rest.
 
 use super::objects::{Bin, Shape};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 
 /// Simulation step, seconds (rapier's default 60 Hz).
@@ -180,6 +180,65 @@ impl PhysicsPile {
         }
     }
 
+    /// Moves a kinematic tool through `waypoints` (positions of its tip, world
+    /// frame, metres) at `speed_m_s` and then takes it away. The tool is a
+    /// vertical capsule of radius `radius_m` rising `shaft_m` above its tip, so
+    /// whatever it meets on the way (the parcel it pushes, a neighbour, a body
+    /// resting on the parcel) is pushed by contact, not moved by hand. Returns
+    /// the steps taken.
+    pub fn push_with_tool(
+        &mut self,
+        waypoints: &[Point3<f64>],
+        radius_m: f64,
+        shaft_m: f64,
+        speed_m_s: f64,
+    ) -> usize {
+        let Some(first) = waypoints.first() else {
+            return 0;
+        };
+        let half = (shaft_m / 2.0).max(0.0);
+        let centre = |tip: &Point3<f64>| {
+            let c = tip.coords + Vector3::z() * (half + radius_m);
+            Vector::new(c.x as f32, c.y as f32, c.z as f32)
+        };
+        let tool = self.bodies.insert(
+            RigidBodyBuilder::kinematic_position_based()
+                .translation(centre(first))
+                .build(),
+        );
+        self.colliders.insert_with_parent(
+            ColliderBuilder::capsule_z(half as f32, radius_m as f32)
+                .friction(0.3)
+                .build(),
+            tool,
+            &mut self.bodies,
+        );
+        let step_m = (speed_m_s * STEP_S).max(1e-4);
+        let mut steps = 0;
+        for pair in waypoints.windows(2) {
+            let (a, b) = (pair[0], pair[1]);
+            let n = (((b - a).norm() / step_m).ceil() as usize).max(1);
+            for i in 1..=n {
+                let p = a + (b - a) * (i as f64 / n as f64);
+                self.bodies[tool].set_next_kinematic_translation(centre(&p));
+                self.step();
+                steps += 1;
+            }
+        }
+        self.bodies.remove(
+            tool,
+            &mut self.islands,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            true,
+        );
+        for (_, b) in self.bodies.iter_mut() {
+            b.wake_up(true);
+        }
+        steps
+    }
+
     /// One simulation step.
     pub fn step(&mut self) {
         self.pipeline.step(
@@ -234,5 +293,41 @@ impl PhysicsPile {
     /// True when no body was ever added.
     pub fn is_empty(&self) -> bool {
         self.handles.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 160 × 24 × 100 mm box standing on its narrow face falls onto a broad
+    /// face when the tool pushes its top across.
+    #[test]
+    fn a_push_at_the_top_of_a_box_on_edge_tips_it_over() {
+        let mut pile = PhysicsPile::new(None);
+        let h = [0.08, 0.012, 0.05];
+        let i = pile.add(
+            &Shape::Cuboid { half_extents_m: h },
+            &Isometry3::translation(0.0, 0.0, h[2]),
+        );
+        assert!(pile.settle(10).1);
+        let up_local = |p: &PhysicsPile| (p.pose(i).unwrap().rotation * Vector3::y()).z.abs();
+        assert!(up_local(&pile) < 0.01);
+        let y0 = -h[1] - 0.01 - 0.008;
+        let steps = pile.push_with_tool(
+            &[
+                Point3::new(0.0, y0, 0.15),
+                Point3::new(0.0, y0, 0.09),
+                Point3::new(0.0, y0 + 0.06, 0.09),
+            ],
+            0.01,
+            0.15,
+            0.15,
+        );
+        assert!(steps > 10);
+        pile.settle(10);
+        // Lying on a 160 × 100 face now: its thin axis is vertical.
+        assert!(up_local(&pile) > 0.99, "{}", up_local(&pile));
+        assert!(pile.pose(i).unwrap().translation.z < 0.02);
     }
 }
