@@ -58,6 +58,9 @@ pub struct ScenarioReport {
     pub additional_actions_pct: f64,
     /// Parcels picked at their first grasp attempt, % of all parcels.
     pub first_attempt_success_pct: f64,
+    /// Parcels whose centre lay outside the camera's view after the drop
+    /// (ground truth, for the report only).
+    pub dropped_out_of_view: usize,
     /// Parcels still on the table outside the camera's view when the runs ended.
     pub left_out_of_view: usize,
     /// Parcels still in view when the runs ended (the robot gave up or ran
@@ -241,7 +244,7 @@ pub fn run(
     for (si, &n) in scenarios.iter().enumerate() {
         let (mut attempts_sum, mut pushes_sum, mut picked_sum) = (0usize, 0usize, 0usize);
         let (mut cleared, mut first_ok) = (0usize, 0usize);
-        let (mut out_of_view, mut in_view) = (0usize, 0usize);
+        let (mut out_of_view, mut in_view, mut dropped_out) = (0usize, 0usize, 0usize);
         let mut failures = FailureCounts::default();
         for run_i in 0..runs {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -260,6 +263,15 @@ pub fn run(
                 data_m: table,
             };
             let mut remaining: Vec<usize> = (0..items.len()).collect();
+            let in_camera_view = |pile: &crate::scene::physics::PhysicsPile, i: usize| {
+                let c = camera_T_world
+                    * Point3::from(pile.pose(i).expect("on the table").translation.vector);
+                k.pixel_of(&c).is_some()
+            };
+            dropped_out += remaining
+                .iter()
+                .filter(|&&i| !in_camera_view(&pile, i))
+                .count();
             let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
             let max_actions = 3 * n + 5;
@@ -363,9 +375,7 @@ pub fn run(
                 cleared += 1;
             }
             for &i in &remaining {
-                let c = camera_T_world
-                    * Point3::from(pile.pose(i).expect("not removed").translation.vector);
-                if k.pixel_of(&c).is_some() {
+                if in_camera_view(&pile, i) {
                     in_view += 1;
                 } else {
                     out_of_view += 1;
@@ -392,6 +402,7 @@ pub fn run(
             additional_grasps_pct: 100.0 * failed as f64 / parcels_total as f64,
             additional_actions_pct: 100.0 * (failed + pushes_sum) as f64 / parcels_total as f64,
             first_attempt_success_pct: 100.0 * first_ok as f64 / parcels_total as f64,
+            dropped_out_of_view: dropped_out,
             left_out_of_view: out_of_view,
             left_in_view: in_view,
             failures,
@@ -412,7 +423,7 @@ pub fn run(
 /// The report as a Table 5.1-style text table.
 pub fn format_table(r: &ClearingReport) -> String {
     let mut s = format!(
-        "{:>8} {:>5} {:>13} {:>13} {:>11} {:>10} {:>13} {:>10} {:>12} {:>10}\n",
+        "{:>8} {:>5} {:>13} {:>13} {:>11} {:>10} {:>13} {:>10} {:>12} {:>12} {:>13}\n",
         "parcels",
         "runs",
         "avg attempts",
@@ -422,7 +433,8 @@ pub fn format_table(r: &ClearingReport) -> String {
         "additional %",
         "actions %",
         "first-try %",
-        "left in/out"
+        "left in/out",
+        "dropped out"
     );
     for sc in &r.scenarios {
         let seed = SCENARIO_PARCELS
@@ -431,7 +443,7 @@ pub fn format_table(r: &ClearingReport) -> String {
             .map(|i| format!("{:.1}", SEED_AVERAGE_ATTEMPTS[i]))
             .unwrap_or_else(|| "-".into());
         s.push_str(&format!(
-            "{:>8} {:>5} {:>13.2} {:>13} {:>11.2} {:>10.1} {:>13.2} {:>10.2} {:>12.1} {:>10}\n",
+            "{:>8} {:>5} {:>13.2} {:>13} {:>11.2} {:>10.1} {:>13.2} {:>10.2} {:>12.1} {:>12} {:>13}\n",
             sc.parcels,
             sc.runs,
             sc.average_attempts,
@@ -441,7 +453,8 @@ pub fn format_table(r: &ClearingReport) -> String {
             sc.additional_grasps_pct,
             sc.additional_actions_pct,
             sc.first_attempt_success_pct,
-            format!("{}/{}", sc.left_in_view, sc.left_out_of_view)
+            format!("{}/{}", sc.left_in_view, sc.left_out_of_view),
+            sc.dropped_out_of_view
         ));
     }
     s.push_str(&format!(
