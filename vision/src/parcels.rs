@@ -5,6 +5,7 @@
 //! failed pick disturbs the parcel it touched.
 
 use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
+use crate::grasp::Grasp;
 use crate::scene::objects::Shape;
 use crate::scene::render::{render, RenderObject};
 use crate::scene::{draw_objects, drop_pile, look_at, Preset, Sensor};
@@ -29,6 +30,11 @@ const TOP_VISIBLE_FRACTION: f64 = 0.97;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
 const JUDGE_HEIGHT_M: f64 = 30.0;
 
+/// Grasp candidates (valid ones, best first) asked of parcel mode each step.
+const GRASP_CANDIDATES: usize = 4;
+/// A grasp this close (horizontally) to one that failed since the last
+/// successful pick is tried only when nothing else is left, metres.
+pub const RETRY_RADIUS_M: f64 = 0.05;
 /// Radius of the tool tip that pushes parcels over, metres.
 pub const PUSH_TOOL_RADIUS_M: f64 = 0.01;
 /// Length of the push tool's shaft above its tip, metres.
@@ -216,7 +222,11 @@ pub fn judge_pick(
 /// makes a grasp attempt, which the ground truth judges ([`judge_pick`]); a
 /// failed attempt disturbs the parcel under the cup. Without one it plans a
 /// [`topple_push`] from the depth image and the tool pushes in the
-/// simulation. A run ends when the robot sees no parcel, finds neither a
+/// simulation. Until its next successful pick the robot remembers where
+/// its grasps failed (as a vacuum sensor would tell it) and where its tool
+/// came down: a grasp within [`RETRY_RADIUS_M`] of a failed one gives way
+/// to other grasps and then to a push, and a push is planned from a new
+/// place first; the same again only when nothing else is left. A run ends when the robot sees no parcel, finds neither a
 /// grasp nor a push, or has used 3 N + 5 actions; it counts as cleared only
 /// when no parcel is left on the table, in view or not.
 pub fn run(
@@ -274,6 +284,10 @@ pub fn run(
                 .count();
             let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
+            // Where the robot's grasps failed since its last successful pick.
+            let mut failed_at: Vec<Point3<f64>> = Vec::new();
+            // Where the tool came down (camera frame) since the last successful pick.
+            let mut pushed_from: Vec<Point3<f64>> = Vec::new();
             let max_actions = 3 * n + 5;
             while !remaining.is_empty() && attempts + pushes < max_actions {
                 let objects: Vec<(usize, Shape, nalgebra::Isometry3<f64>)> = remaining
@@ -295,9 +309,44 @@ pub fn run(
                     height: k.height,
                     data_m: data,
                 };
-                let grasps =
-                    parcel_grasps(&depth, &table, &k, &up_camera, cfg, 1).unwrap_or_default();
-                if let Some(g) = grasps.first().filter(|g| g.valid) {
+                let grasps = parcel_grasps(&depth, &table, &k, &up_camera, cfg, GRASP_CANDIDATES)
+                    .unwrap_or_default();
+                let world_of =
+                    |g: &Grasp| world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+                // The vacuum sensor tells the robot a grasp failed: it tries
+                // elsewhere before it tries the same spot again.
+                let fresh = grasps.iter().filter(|g| g.valid).find(|g| {
+                    let p = world_of(g);
+                    failed_at
+                        .iter()
+                        .all(|f| (p - f).xy().norm() >= RETRY_RADIUS_M)
+                });
+                let push = if fresh.is_none() {
+                    // A push that was made since the last pick did not help:
+                    // another one first, the same again only when none is left.
+                    let plan = |avoid: &[Point3<f64>]| {
+                        topple_push(
+                            &depth,
+                            &table,
+                            &k,
+                            &up_camera,
+                            cfg,
+                            PUSH_TOOL_RADIUS_M,
+                            avoid,
+                        )
+                        .ok()
+                        .flatten()
+                    };
+                    plan(&pushed_from).or_else(|| plan(&[]))
+                } else {
+                    None
+                };
+                let chosen = fresh.or_else(|| {
+                    push.is_none()
+                        .then(|| grasps.first().filter(|g| g.valid))
+                        .flatten()
+                });
+                if let Some(g) = chosen {
                     attempts += 1;
                     let judge = render(&judge_k, &judge_T, None, &robjs);
                     let mut visib = vec![0u32; objects.len()];
@@ -332,9 +381,12 @@ pub fn run(
                             }
                             pile.remove(index);
                             remaining.retain(|i| *i != index);
+                            failed_at.clear();
+                            pushed_from.clear();
                         }
                         Err(why) => {
                             failures.add(why);
+                            failed_at.push(world_p);
                             // The cup pressing on a parcel it cannot hold disturbs it.
                             if id > 0 {
                                 let touched = objects[id as usize - 1].0;
@@ -347,10 +399,9 @@ pub fn run(
                             }
                         }
                     }
-                } else if let Ok(Some(push)) =
-                    topple_push(&depth, &table, &k, &up_camera, cfg, PUSH_TOOL_RADIUS_M)
-                {
+                } else if let Some(push) = push {
                     pushes += 1;
+                    pushed_from.push(push.start);
                     let contact = world_T_camera * push.start;
                     let dir = world_T_camera.rotation * push.direction;
                     let above = contact

@@ -312,6 +312,8 @@ const PUSH_ANGLES_DEG: [f64; 3] = [0.0, 30.0, 50.0];
 const OWN_SIDE_M: f64 = 0.01;
 /// Free table wanted beyond a parcel's height for it to fall on, metres.
 const FALL_MARGIN_M: f64 = 0.03;
+/// A push starting this close to one in `avoid` is not planned again, metres.
+pub const AVOID_RADIUS_M: f64 = 0.03;
 /// Longest free run looked for beside a parcel, metres.
 const MAX_FREE_RUN_M: f64 = 0.25;
 
@@ -382,6 +384,8 @@ pub fn principal_axis_2d(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
 /// axes of its pixels; the push goes along the short axis, to the side with
 /// more free table before the image border or another parcel, from a start
 /// where the tool (radius `tool_radius_m`) comes down clear of everything.
+/// Pushes that would start within [`AVOID_RADIUS_M`] of a point in `avoid`
+/// (camera frame: the starts of pushes that did not help) are left out.
 /// `None` when no parcel is visible or none stands taller than its top is wide.
 pub fn topple_push(
     depth: &DepthImage,
@@ -390,6 +394,7 @@ pub fn topple_push(
     up_camera: &Vector3<f64>,
     cfg: &ParcelConfig,
     tool_radius_m: f64,
+    avoid: &[Point3<f64>],
 ) -> Result<Option<TopplePush>, VisionError> {
     let Prepared { seg, .. } = prepare(depth, table, k, cfg)?;
     let up = up_camera.normalize();
@@ -538,6 +543,9 @@ pub fn topple_push(
                 let start = centre
                     - dir * (back + tool_radius_m + TOOL_GAP_M)
                     - up * (centre_h - contact_h);
+                if avoid.iter().any(|a| (a - start).norm() < AVOID_RADIUS_M) {
+                    continue;
+                }
                 if column_blocked(&start, contact_h) {
                     continue;
                 }
@@ -739,7 +747,7 @@ mod tests {
                 boxes.len() == 2,
                 "{grasps:?}"
             );
-            let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01)
+            let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[])
                 .unwrap()
                 .expect("a push");
             let dir = world_T_camera.rotation * push.direction;
@@ -758,6 +766,14 @@ mod tests {
                 "{start}"
             );
             assert!(push.travel_m > push.top_width_m + TOOL_GAP_M, "{push:?}");
+            // Once that push is made, another is planned: from elsewhere.
+            let again = topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[push.start])
+                .unwrap()
+                .expect("another push");
+            assert!(
+                (again.start - push.start).norm() >= AVOID_RADIUS_M,
+                "{again:?}"
+            );
             if boxes.len() == 2 {
                 // Away from the low box, towards the free table.
                 assert!(dir.dot(&across) < -0.99, "{dir}");
@@ -772,10 +788,10 @@ mod tests {
             frame(&[([0.1, 0.07, 0.03], Isometry3::translation(0.0, 0.0, 0.03))]);
         let up = world_T_camera.inverse().rotation * Vector3::z();
         let cfg = ParcelConfig::default();
-        assert!(topple_push(&depth, &table, &k, &up, &cfg, 0.01)
+        assert!(topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[])
             .unwrap()
             .is_none());
-        assert!(topple_push(&table, &table, &k, &up, &cfg, 0.01)
+        assert!(topple_push(&table, &table, &k, &up, &cfg, 0.01, &[])
             .unwrap()
             .is_none());
     }
