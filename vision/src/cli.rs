@@ -137,6 +137,9 @@ pub enum VisionCommand {
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
+        /// Drop the parcels into a tray with a rim (parcels::TRAY) instead of onto the open table.
+        #[arg(long)]
+        tray: bool,
     },
 }
 
@@ -305,6 +308,7 @@ impl VisionCommand {
                 sensor,
                 width,
                 json,
+                tray,
             } => {
                 anyhow::ensure!(runs >= 1, "--runs must be ≥ 1");
                 anyhow::ensure!(
@@ -323,6 +327,7 @@ impl VisionCommand {
                     seed,
                     &sensor,
                     &cfg,
+                    tray.then_some(&parcels::TRAY),
                     || bar.inc(1),
                 );
                 bar.finish_and_clear();

@@ -6,7 +6,7 @@
 
 use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
 use crate::grasp::Grasp;
-use crate::scene::objects::Shape;
+use crate::scene::objects::{Bin, Shape};
 use crate::scene::render::{render, RenderObject};
 use crate::scene::{draw_objects, drop_pile, look_at, Preset, Sensor};
 use nalgebra::{Point3, Vector3};
@@ -20,6 +20,17 @@ pub const SCENARIO_PARCELS: [usize; 5] = [1, 5, 10, 15, 20];
 pub const SEED_AVERAGE_ATTEMPTS: [f64; 5] = [1.0, 5.3, 10.4, 16.0, 21.3];
 /// Height of the overhead camera above the table, metres.
 pub const CAMERA_HEIGHT_M: f64 = 1.25;
+/// A clearing cell's tray (`ballista clear-parcels --tray`): a table top
+/// with a 150 mm rim whose inner footprint (0.76 × 0.48 m, the drop area)
+/// and rim (15 mm thick) lie inside the overhead camera's view (0.97 ×
+/// 0.61 m at the table, 0.85 × 0.54 m at the rim's top). Without it the
+/// parcels are dropped on an open table (drop area 0.80 × 0.50 m).
+pub const TRAY: Bin = Bin {
+    inner_length_m: 0.76,
+    inner_width_m: 0.48,
+    wall_height_m: 0.15,
+    wall_thickness_m: 0.015,
+};
 /// Cup-circle points that must land on the picked face.
 const FOOTPRINT_SAMPLES: usize = 24;
 /// Largest deviation of a footprint point from the face plane, metres.
@@ -216,7 +227,9 @@ pub fn judge_pick(
     Ok(idx)
 }
 
-/// Runs `runs` clearing runs for each count in `scenarios`.
+/// Runs `runs` clearing runs for each count in `scenarios`, on the open
+/// table or in `tray` (its rim a static collider, rendered in depth and in
+/// the table calibration).
 ///
 /// Each step the robot sees one depth image. With a valid suction point it
 /// makes a grasp attempt, which the ground truth judges ([`judge_pick`]); a
@@ -235,6 +248,7 @@ pub fn run(
     seed: u64,
     sensor: &Sensor,
     cfg: &ParcelConfig,
+    tray: Option<&Bin>,
     mut progress: impl FnMut(),
 ) -> ClearingReport {
     let k = sensor.intrinsics;
@@ -260,9 +274,9 @@ pub fn run(
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream((si * 1000 + run_i) as u64);
             let items = draw_objects(&Preset::Parcels { count: n }, &mut rng);
-            let (mut pile, _, _) = drop_pile(None, &items, &mut rng);
-            // Calibration: the empty table.
-            let empty = render(&k, &world_T_camera, None, &[]);
+            let (mut pile, _, _) = drop_pile(tray, &items, &mut rng);
+            // Calibration: the empty table (the tray's rim included).
+            let empty = render(&k, &world_T_camera, tray, &[]);
             let mut table = empty.depth_m.clone();
             sensor
                 .noise
@@ -301,7 +315,7 @@ pub fn run(
                         world_T_object: *p,
                     })
                     .collect();
-                let r = render(&k, &world_T_camera, None, &robjs);
+                let r = render(&k, &world_T_camera, tray, &robjs);
                 let mut data = r.depth_m.clone();
                 sensor.noise.apply(&mut data, &r.cos_incidence, &mut rng);
                 let depth = crate::depth::DepthImage {
@@ -348,7 +362,7 @@ pub fn run(
                 });
                 if let Some(g) = chosen {
                     attempts += 1;
-                    let judge = render(&judge_k, &judge_T, None, &robjs);
+                    let judge = render(&judge_k, &judge_T, tray, &robjs);
                     let mut visib = vec![0u32; objects.len()];
                     for id in &judge.instance {
                         if *id > 0 {
@@ -539,7 +553,7 @@ mod tests {
             ..ParcelConfig::default()
         };
         let mut runs = 0;
-        let r = run(&[1, 5], 2, 1, &sensor, &cfg, || runs += 1);
+        let r = run(&[1, 5], 2, 1, &sensor, &cfg, None, || runs += 1);
         assert_eq!(runs, 4);
         assert_eq!(r.scenarios.len(), 2);
         assert_eq!(r.cleared_pct, 100.0, "{r:?}");
@@ -548,6 +562,92 @@ mod tests {
         for sc in &r.scenarios {
             assert!(sc.average_attempts >= sc.parcels as f64, "{sc:?}");
         }
+    }
+
+    /// The tool pushes a parcel fast towards the tray's rim: the rim stops it.
+    #[test]
+    fn a_parcel_pushed_towards_the_rim_stays_in_the_tray() {
+        let mut pile = crate::scene::physics::PhysicsPile::new(Some(&TRAY));
+        let h = [0.05, 0.04, 0.03];
+        let x0 = TRAY.inner_length_m / 2.0 - 0.10;
+        let i = pile.add(
+            &Shape::Cuboid { half_extents_m: h },
+            &Isometry3::translation(x0, 0.0, h[2] + 0.001),
+        );
+        pile.settle(10);
+        let start = Point3::new(x0 - h[0] - 0.02, 0.0, 0.02);
+        // The tool stops where the parcel's far side would be 5 mm short of
+        // the rim; the parcel slides on into it.
+        let end = Point3::new(
+            TRAY.inner_length_m / 2.0 - 0.005 - 2.0 * h[0] - PUSH_TOOL_RADIUS_M,
+            0.0,
+            0.02,
+        );
+        pile.push_with_tool(
+            &[
+                start + Vector3::z() * 0.1,
+                start,
+                end,
+                end + Vector3::z() * 0.1,
+            ],
+            PUSH_TOOL_RADIUS_M,
+            PUSH_TOOL_SHAFT_M,
+            2.0 * PUSH_SPEED_M_S,
+        );
+        pile.settle(10);
+        let p = pile.pose(i).unwrap().translation.vector;
+        assert!(p.x > x0 + 0.02, "the tool pushed it: {p}");
+        assert!(
+            p.x + h[0] <= TRAY.inner_length_m / 2.0 + 0.003 && p.z < h[2] + 0.01,
+            "it stays on the tray floor against the rim: {p}"
+        );
+    }
+
+    /// The rim is part of the table calibration: no suction point on it, and
+    /// a parcel standing near it is toppled away from it.
+    #[test]
+    fn the_rim_gives_no_grasp_and_pushes_keep_clear_of_it() {
+        let sensor = Sensor::zivid().with_width(960);
+        let k = sensor.intrinsics;
+        let cfg = ParcelConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..ParcelConfig::default()
+        };
+        let world_T_camera = look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut image = |objects: &[RenderObject<'_>]| {
+            let r = render(&k, &world_T_camera, Some(&TRAY), objects);
+            let mut d = r.depth_m.clone();
+            sensor.noise.apply(&mut d, &r.cos_incidence, &mut rng);
+            crate::depth::DepthImage::from_vec(k.width, k.height, d).unwrap()
+        };
+        let table = image(&[]);
+        let empty = image(&[]);
+        let g = parcel_grasps(&empty, &table, &k, &up, &cfg, 4).unwrap_or_default();
+        assert!(g.iter().all(|g| !g.valid), "{g:?}");
+        // A parcel standing on its narrow face 60 mm from the +x rim.
+        let h = [0.02, 0.06, 0.06];
+        let x = TRAY.inner_length_m / 2.0 - 0.06 - h[0];
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let depth = image(&[RenderObject {
+            shape: &shape,
+            world_T_object: Isometry3::translation(x, 0.0, h[2]),
+        }]);
+        for g in parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap() {
+            let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+            assert!((p.x - x).abs() < h[0] + 0.002, "grasp off the parcel: {p}");
+        }
+        let push = topple_push(&depth, &table, &k, &up, &cfg, PUSH_TOOL_RADIUS_M, &[])
+            .unwrap()
+            .expect("a push");
+        let dir = world_T_camera.rotation * push.direction;
+        let end = world_T_camera * (push.start + push.direction * push.travel_m);
+        assert!(dir.x < 0.0, "pushed away from the rim: {dir}");
+        assert!(
+            end.x.abs() + PUSH_TOOL_RADIUS_M < TRAY.inner_length_m / 2.0,
+            "{end}"
+        );
     }
 
     #[test]

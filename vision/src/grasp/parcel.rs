@@ -51,7 +51,16 @@ const COVER_LOOK_PX: i64 = 12;
 /// Share of the region's border pixels with a pixel up to [`COVER_LOOK_PX`]
 /// further out that is closer to the camera by more than [`COVER_STEP_M`]:
 /// another parcel lies over this one (its side wall rises from the border).
-pub fn covered_fraction(depth: &DepthImage, labels: &[u32], id: u32, pixels: &[u32]) -> f64 {
+///
+/// Only what stands above the calibrated table counts: a tray's rim, which
+/// the table calibration includes, rising beside a parcel does not cover it.
+pub fn covered_fraction(
+    depth: &DepthImage,
+    table: &DepthImage,
+    labels: &[u32],
+    id: u32,
+    pixels: &[u32],
+) -> f64 {
     let (w, h) = (depth.width as i64, depth.height as i64);
     let (mut border, mut covered) = (0usize, 0usize);
     for &p in pixels {
@@ -70,7 +79,10 @@ pub fn covered_fraction(depth: &DepthImage, labels: &[u32], id: u32, pixels: &[u
                     return false;
                 }
                 let q = (r2 * w + c2) as usize;
-                labels[q] != id && depth.data_m[q] > 0.0 && depth.data_m[q] < z - COVER_STEP_M
+                labels[q] != id
+                    && depth.data_m[q] > 0.0
+                    && depth.data_m[q] < z - COVER_STEP_M
+                    && depth.data_m[q] < table.data_m[q] - COVER_STEP_M
             });
             if hit {
                 covered += 1;
@@ -171,7 +183,7 @@ pub fn parcel_grasps(
     let mut out = Vec::new();
     for &(top, si) in order.iter().take(12) {
         let s = &seg.segments[si];
-        let cov = covered_fraction(depth, &seg.labels, si as u32, &s.pixels);
+        let cov = covered_fraction(depth, table, &seg.labels, si as u32, &s.pixels);
         if cov > MAX_COVERED_FRACTION {
             continue;
         }
@@ -416,6 +428,69 @@ pub fn topple_push(
         let q = k.deproject_pixel(c, r, f64::from(t));
         Some((p - q).dot(&up))
     };
+    // The table calibration may include fixed structure (a tray's rim): its
+    // height above the table plane (the median of the calibration), which
+    // the tool must not run into and a parcel cannot fall through.
+    let floor = {
+        let mut hs: Vec<f64> = (0..table.data_m.len())
+            .step_by(7)
+            .filter(|&i| table.data_m[i] > 0.0)
+            .map(|i| {
+                let (c, r) = (i as u32 % w, i as u32 / w);
+                k.deproject_pixel(c, r, f64::from(table.data_m[i]))
+                    .coords
+                    .dot(&up)
+            })
+            .collect();
+        if hs.is_empty() {
+            return Ok(None);
+        }
+        let mid = hs.len() / 2;
+        *hs.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    let fixed_at = |i: usize| -> f64 {
+        let t = table.data_m[i];
+        if t <= 0.0 {
+            return 0.0;
+        }
+        let (c, r) = (i as u32 % w, i as u32 / w);
+        let v = k.deproject_pixel(c, r, f64::from(t)).coords.dot(&up) - floor;
+        if v > OBSTACLE_HEIGHT_M {
+            v
+        } else {
+            0.0
+        }
+    };
+    // Height above the table plane of what the depth image shows.
+    let above_floor = |i: usize| height_at(i).map(|v| v + fixed_at(i));
+    // Points of the fixed structure (every other pixel): (height, camera frame).
+    let fixed: Vec<(f64, Point3<f64>)> = (0..h)
+        .step_by(2)
+        .flat_map(|r| (0..w).step_by(2).map(move |c| (r * w + c) as usize))
+        .filter_map(|i| {
+            let v = fixed_at(i);
+            (v > 0.0).then(|| {
+                let (c, r) = (i as u32 % w, i as u32 / w);
+                (v, k.deproject_pixel(c, r, f64::from(table.data_m[i])))
+            })
+        })
+        .collect();
+    // Whether a body reaching `half_width` to either side of `from` and down
+    // to `low_h` above the table would meet fixed structure when it moves
+    // along `dir` (horizontal) for `travel` metres: the tool, or the parcel
+    // it pushes, which the tool must not squeeze against a rim.
+    let sweep_blocked =
+        |from: &Point3<f64>, dir: &Vector3<f64>, travel: f64, half_width: f64, low_h: f64| {
+            fixed.iter().any(|(v, p)| {
+                if *v < low_h - TOOL_CLEARANCE_M {
+                    return false;
+                }
+                let rel = p - from;
+                let rel = rel - up * rel.dot(&up);
+                let t = rel.dot(dir).clamp(0.0, travel);
+                (rel - dir * t).norm() < half_width + TOOL_CLEARANCE_M
+            })
+        };
     // Whether anything seen in the depth image lies inside the vertical
     // column the tool sweeps when it comes down to `tip` (camera frame),
     // higher than `OBSTACLE_HEIGHT_M` under the tip.
@@ -435,7 +510,7 @@ pub fn topple_push(
         for r in rmin.max(0)..=rmax.min(i64::from(h) - 1) {
             for c in cmin.max(0)..=cmax.min(i64::from(w) - 1) {
                 let i = (r as u32 * w + c as u32) as usize;
-                let Some(v) = height_at(i) else {
+                let Some(v) = above_floor(i) else {
                     continue;
                 };
                 if v < tip_h - OBSTACLE_HEIGHT_M {
@@ -546,7 +621,24 @@ pub fn topple_push(
                 if avoid.iter().any(|a| (a - start).norm() < AVOID_RADIUS_M) {
                     continue;
                 }
-                if column_blocked(&start, contact_h) {
+                // The parcel's front face, which the push moves as far as the
+                // tool's overshoot, its half-width across `dir`.
+                let side = up.cross(&dir);
+                let half_width = band
+                    .iter()
+                    .map(|p| (p.1 - centre).dot(&side).abs())
+                    .fold(0.0, f64::max);
+                let front_at = centre + dir * front - up * centre_h;
+                if column_blocked(&start, contact_h)
+                    || sweep_blocked(
+                        &start,
+                        &dir,
+                        TOOL_GAP_M + back + front + PUSH_OVERSHOOT_M,
+                        tool_radius_m,
+                        contact_h,
+                    )
+                    || sweep_blocked(&front_at, &dir, PUSH_OVERSHOOT_M, half_width, 0.0)
+                {
                     continue;
                 }
                 // Free table beyond the face in the push direction, at table level.
@@ -562,7 +654,7 @@ pub fn topple_push(
                     // Something standing on the table there, unless it is
                     // this parcel's own side seen in perspective.
                     if seg.labels[i] != si as u32
-                        && height_at(i).is_some_and(|v| v > OBSTACLE_HEIGHT_M)
+                        && above_floor(i).is_some_and(|v| v > OBSTACLE_HEIGHT_M)
                         && (k.deproject_pixel(c, r, f64::from(depth.data_m[i])) - centre).dot(&dir)
                             > front + OWN_SIDE_M
                     {
