@@ -4,8 +4,9 @@
 //! is not entirely on one flat face of a parcel that nothing rests on; a
 //! failed pick disturbs the parcel it touched.
 
-use crate::grasp::parcel::{parcel_grasps, ParcelConfig};
-use crate::scene::objects::Shape;
+use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
+use crate::grasp::Grasp;
+use crate::scene::objects::{Bin, Shape};
 use crate::scene::render::{render, RenderObject};
 use crate::scene::{draw_objects, drop_pile, look_at, Preset, Sensor};
 use nalgebra::{Point3, Vector3};
@@ -19,6 +20,17 @@ pub const SCENARIO_PARCELS: [usize; 5] = [1, 5, 10, 15, 20];
 pub const SEED_AVERAGE_ATTEMPTS: [f64; 5] = [1.0, 5.3, 10.4, 16.0, 21.3];
 /// Height of the overhead camera above the table, metres.
 pub const CAMERA_HEIGHT_M: f64 = 1.25;
+/// A clearing cell's tray (`ballista clear-parcels --tray`): a table top
+/// with a 150 mm rim whose inner footprint (0.76 × 0.48 m, the drop area)
+/// and rim (15 mm thick) lie inside the overhead camera's view (0.97 ×
+/// 0.61 m at the table, 0.85 × 0.54 m at the rim's top). Without it the
+/// parcels are dropped on an open table (drop area 0.80 × 0.50 m).
+pub const TRAY: Bin = Bin {
+    inner_length_m: 0.76,
+    inner_width_m: 0.48,
+    wall_height_m: 0.15,
+    wall_thickness_m: 0.015,
+};
 /// Cup-circle points that must land on the picked face.
 const FOOTPRINT_SAMPLES: usize = 24;
 /// Largest deviation of a footprint point from the face plane, metres.
@@ -29,6 +41,20 @@ const TOP_VISIBLE_FRACTION: f64 = 0.97;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
 const JUDGE_HEIGHT_M: f64 = 30.0;
 
+/// Grasp candidates (valid ones, best first) asked of parcel mode each step.
+const GRASP_CANDIDATES: usize = 4;
+/// A grasp this close (horizontally) to one that failed since the last
+/// successful pick is tried only when nothing else is left, metres.
+pub const RETRY_RADIUS_M: f64 = 0.05;
+/// Radius of the tool tip that pushes parcels over, metres.
+pub const PUSH_TOOL_RADIUS_M: f64 = 0.01;
+/// Length of the push tool's shaft above its tip, metres.
+const PUSH_TOOL_SHAFT_M: f64 = 0.15;
+/// Speed of the push tool, metres per second.
+const PUSH_SPEED_M_S: f64 = 0.15;
+/// Height above the parcel's top at which the push tool starts to come down, metres.
+const PUSH_APPROACH_M: f64 = 0.05;
+
 /// Result of one scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioReport {
@@ -36,14 +62,69 @@ pub struct ScenarioReport {
     pub parcels: usize,
     /// Runs.
     pub runs: usize,
-    /// Mean pick attempts per run.
+    /// Mean grasp attempts (the cup lowered onto a parcel) per run.
     pub average_attempts: f64,
+    /// Mean topple pushes per run (no grasp attempt: no suction point was found).
+    pub average_pushes: f64,
     /// Runs that cleared the table, %.
     pub cleared_pct: f64,
-    /// (attempts − parcels) / parcels, %.
+    /// Failed grasp attempts / parcels, % (the seed's (attempts − parcels) /
+    /// parcels when every run clears).
     pub additional_grasps_pct: f64,
-    /// Parcels picked at the first attempt, %.
+    /// (Failed grasp attempts + topple pushes) / parcels, %.
+    pub additional_actions_pct: f64,
+    /// Parcels picked at their first grasp attempt, % of all parcels.
     pub first_attempt_success_pct: f64,
+    /// Parcels whose centre lay outside the camera's view after the drop
+    /// (ground truth, for the report only).
+    pub dropped_out_of_view: usize,
+    /// Parcels still on the table outside the camera's view when the runs ended.
+    pub left_out_of_view: usize,
+    /// Parcels still in view when the runs ended (the robot gave up or ran
+    /// out of its 3 N + 5 actions).
+    pub left_in_view: usize,
+    /// Failed grasp attempts by the judge's reason.
+    pub failures: FailureCounts,
+}
+
+/// Failed grasp attempts by [`PickFailure`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FailureCounts {
+    /// [`PickFailure::NoParcel`].
+    pub no_parcel: usize,
+    /// [`PickFailure::Covered`].
+    pub covered: usize,
+    /// [`PickFailure::Missed`].
+    pub missed: usize,
+    /// [`PickFailure::OverEdge`].
+    pub over_edge: usize,
+    /// [`PickFailure::NotFlat`].
+    pub not_flat: usize,
+}
+
+impl FailureCounts {
+    fn add(&mut self, f: PickFailure) {
+        match f {
+            PickFailure::NoParcel => self.no_parcel += 1,
+            PickFailure::Covered => self.covered += 1,
+            PickFailure::Missed => self.missed += 1,
+            PickFailure::OverEdge => self.over_edge += 1,
+            PickFailure::NotFlat => self.not_flat += 1,
+        }
+    }
+
+    fn merge(&mut self, o: &Self) {
+        self.no_parcel += o.no_parcel;
+        self.covered += o.covered;
+        self.missed += o.missed;
+        self.over_edge += o.over_edge;
+        self.not_flat += o.not_flat;
+    }
+
+    /// All failed attempts.
+    pub fn total(&self) -> usize {
+        self.no_parcel + self.covered + self.missed + self.over_edge + self.not_flat
+    }
 }
 
 /// Whole clearing report.
@@ -51,12 +132,31 @@ pub struct ScenarioReport {
 pub struct ClearingReport {
     /// Per scenario.
     pub scenarios: Vec<ScenarioReport>,
-    /// Over all scenarios: (attempts − parcels) / parcels, %.
+    /// Over all scenarios: failed grasp attempts / parcels, %.
     pub additional_grasps_pct: f64,
+    /// Over all scenarios: (failed grasp attempts + topple pushes) / parcels, %.
+    pub additional_actions_pct: f64,
     /// Over all scenarios: runs cleared, %.
     pub cleared_pct: f64,
-    /// Over all scenarios: picks that succeeded at the first attempt, %.
+    /// Over all scenarios: parcels picked at their first grasp attempt, %.
     pub first_attempt_success_pct: f64,
+    /// Over all scenarios: failed grasp attempts by reason.
+    pub failures: FailureCounts,
+}
+
+/// Why the ground-truth judge refused a pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PickFailure {
+    /// The suction point is on the table, not on a parcel.
+    NoParcel,
+    /// Something rests on the parcel (less than 97 % of its silhouette seen from above).
+    Covered,
+    /// A ray along the approach through the cup's centre or rim misses the parcel.
+    Missed,
+    /// Part of the cup's rim lands on another face of the parcel.
+    OverEdge,
+    /// The rim is off the face plane by more than 1.5 mm.
+    NotFlat,
 }
 
 /// Judges a pick on the ground truth: the index (into `objects`) of the
@@ -69,12 +169,32 @@ pub fn pick_succeeds(
     world_approach: &Vector3<f64>,
     cup_radius_m: f64,
 ) -> Option<usize> {
+    judge_pick(
+        objects,
+        instance_at_pixel,
+        visible_fraction,
+        world_p,
+        world_approach,
+        cup_radius_m,
+    )
+    .ok()
+}
+
+/// [`pick_succeeds`] with the reason of a refusal.
+pub fn judge_pick(
+    objects: &[(usize, Shape, nalgebra::Isometry3<f64>)],
+    instance_at_pixel: u16,
+    visible_fraction: &[f64],
+    world_p: &Point3<f64>,
+    world_approach: &Vector3<f64>,
+    cup_radius_m: f64,
+) -> Result<usize, PickFailure> {
     if instance_at_pixel == 0 {
-        return None;
+        return Err(PickFailure::NoParcel);
     }
     let idx = instance_at_pixel as usize - 1;
     if visible_fraction[idx] < TOP_VISIBLE_FRACTION {
-        return None;
+        return Err(PickFailure::Covered);
     }
     let (_, shape, world_T_object) = &objects[idx];
     let object_T_world = world_T_object.inverse();
@@ -88,27 +208,47 @@ pub fn pick_succeeds(
     let v = d.cross(&u);
     let p = object_T_world.transform_point(world_p);
     let standoff = 0.05;
-    let centre = shape.ray_hit(&(p - d * standoff), &d)?;
+    let centre = shape
+        .ray_hit(&(p - d * standoff), &d)
+        .ok_or(PickFailure::Missed)?;
     for i in 0..FOOTPRINT_SAMPLES {
         let a = std::f64::consts::TAU * i as f64 / FOOTPRINT_SAMPLES as f64;
         let q = p + (u * a.cos() + v * a.sin()) * cup_radius_m;
-        let hit = shape.ray_hit(&(q - d * standoff), &d)?;
-        if (hit.normal - centre.normal).norm() > 1e-9
-            || (hit.t - centre.t).abs() > FOOTPRINT_FLATNESS_M
-        {
-            return None;
+        let hit = shape
+            .ray_hit(&(q - d * standoff), &d)
+            .ok_or(PickFailure::Missed)?;
+        if (hit.normal - centre.normal).norm() > 1e-9 {
+            return Err(PickFailure::OverEdge);
+        }
+        if (hit.t - centre.t).abs() > FOOTPRINT_FLATNESS_M {
+            return Err(PickFailure::NotFlat);
         }
     }
-    Some(idx)
+    Ok(idx)
 }
 
-/// Runs `runs` clearing runs for each count in `scenarios`.
+/// Runs `runs` clearing runs for each count in `scenarios`, on the open
+/// table or in `tray` (its rim a static collider, rendered in depth and in
+/// the table calibration).
+///
+/// Each step the robot sees one depth image. With a valid suction point it
+/// makes a grasp attempt, which the ground truth judges ([`judge_pick`]); a
+/// failed attempt disturbs the parcel under the cup. Without one it plans a
+/// [`topple_push`] from the depth image and the tool pushes in the
+/// simulation. Until its next successful pick the robot remembers where
+/// its grasps failed (as a vacuum sensor would tell it) and where its tool
+/// came down: a grasp within [`RETRY_RADIUS_M`] of a failed one gives way
+/// to other grasps and then to a push, and a push is planned from a new
+/// place first; the same again only when nothing else is left. A run ends when the robot sees no parcel, finds neither a
+/// grasp nor a push, or has used 3 N + 5 actions; it counts as cleared only
+/// when no parcel is left on the table, in view or not.
 pub fn run(
     scenarios: &[usize],
     runs: usize,
     seed: u64,
     sensor: &Sensor,
     cfg: &ParcelConfig,
+    tray: Option<&Bin>,
     mut progress: impl FnMut(),
 ) -> ClearingReport {
     let k = sensor.intrinsics;
@@ -121,17 +261,22 @@ pub fn run(
     let judge_k =
         crate::camera::Intrinsics::from_hfov(500, 320, 2.0 * (0.55f64 / JUDGE_HEIGHT_M).atan());
     let mut reports = Vec::new();
-    let (mut all_attempts, mut all_parcels, mut all_first, mut all_cleared, mut all_runs) =
-        (0usize, 0usize, 0usize, 0usize, 0usize);
+    let (mut all_attempts, mut all_pushes, mut all_parcels, mut all_picked) =
+        (0usize, 0usize, 0usize, 0usize);
+    let (mut all_first, mut all_cleared, mut all_runs) = (0usize, 0usize, 0usize);
+    let mut all_failures = FailureCounts::default();
     for (si, &n) in scenarios.iter().enumerate() {
-        let (mut attempts_sum, mut cleared, mut first_ok) = (0usize, 0usize, 0usize);
+        let (mut attempts_sum, mut pushes_sum, mut picked_sum) = (0usize, 0usize, 0usize);
+        let (mut cleared, mut first_ok) = (0usize, 0usize);
+        let (mut out_of_view, mut in_view, mut dropped_out) = (0usize, 0usize, 0usize);
+        let mut failures = FailureCounts::default();
         for run_i in 0..runs {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream((si * 1000 + run_i) as u64);
             let items = draw_objects(&Preset::Parcels { count: n }, &mut rng);
-            let (mut pile, _, _) = drop_pile(None, &items, &mut rng);
-            // Calibration: the empty table.
-            let empty = render(&k, &world_T_camera, None, &[]);
+            let (mut pile, _, _) = drop_pile(tray, &items, &mut rng);
+            // Calibration: the empty table (the tray's rim included).
+            let empty = render(&k, &world_T_camera, tray, &[]);
             let mut table = empty.depth_m.clone();
             sensor
                 .noise
@@ -142,11 +287,23 @@ pub fn run(
                 data_m: table,
             };
             let mut remaining: Vec<usize> = (0..items.len()).collect();
-            let mut attempts = 0usize;
+            let in_camera_view = |pile: &crate::scene::physics::PhysicsPile, i: usize| {
+                let c = camera_T_world
+                    * Point3::from(pile.pose(i).expect("on the table").translation.vector);
+                k.pixel_of(&c).is_some()
+            };
+            dropped_out += remaining
+                .iter()
+                .filter(|&&i| !in_camera_view(&pile, i))
+                .count();
+            let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
-            let max_attempts = 3 * n + 5;
-            while !remaining.is_empty() && attempts < max_attempts {
-                attempts += 1;
+            // Where the robot's grasps failed since its last successful pick.
+            let mut failed_at: Vec<Point3<f64>> = Vec::new();
+            // Where the tool came down (camera frame) since the last successful pick.
+            let mut pushed_from: Vec<Point3<f64>> = Vec::new();
+            let max_actions = 3 * n + 5;
+            while !remaining.is_empty() && attempts + pushes < max_actions {
                 let objects: Vec<(usize, Shape, nalgebra::Isometry3<f64>)> = remaining
                     .iter()
                     .map(|&i| (i, items[i].1, pile.pose(i).expect("not removed")))
@@ -158,7 +315,7 @@ pub fn run(
                         world_T_object: *p,
                     })
                     .collect();
-                let r = render(&k, &world_T_camera, None, &robjs);
+                let r = render(&k, &world_T_camera, tray, &robjs);
                 let mut data = r.depth_m.clone();
                 sensor.noise.apply(&mut data, &r.cos_incidence, &mut rng);
                 let depth = crate::depth::DepthImage {
@@ -166,27 +323,63 @@ pub fn run(
                     height: k.height,
                     data_m: data,
                 };
-                let judge = render(&judge_k, &judge_T, None, &robjs);
-                let mut visib = vec![0u32; objects.len()];
-                for id in &judge.instance {
-                    if *id > 0 {
-                        visib[*id as usize - 1] += 1;
-                    }
-                }
-                let vis: Vec<f64> = visib
-                    .iter()
-                    .zip(&judge.full_masks)
-                    .map(|(v, m)| {
-                        if m.is_empty() {
-                            0.0
-                        } else {
-                            f64::from(*v) / m.len() as f64
+                let grasps = parcel_grasps(&depth, &table, &k, &up_camera, cfg, GRASP_CANDIDATES)
+                    .unwrap_or_default();
+                let world_of =
+                    |g: &Grasp| world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+                // The vacuum sensor tells the robot a grasp failed: it tries
+                // elsewhere before it tries the same spot again.
+                let fresh = grasps.iter().filter(|g| g.valid).find(|g| {
+                    let p = world_of(g);
+                    failed_at
+                        .iter()
+                        .all(|f| (p - f).xy().norm() >= RETRY_RADIUS_M)
+                });
+                let push = if fresh.is_none() {
+                    // A push that was made since the last pick did not help:
+                    // another one first, the same again only when none is left.
+                    let plan = |avoid: &[Point3<f64>]| {
+                        topple_push(
+                            &depth,
+                            &table,
+                            &k,
+                            &up_camera,
+                            cfg,
+                            PUSH_TOOL_RADIUS_M,
+                            avoid,
+                        )
+                        .ok()
+                        .flatten()
+                    };
+                    plan(&pushed_from).or_else(|| plan(&[]))
+                } else {
+                    None
+                };
+                let chosen = fresh.or_else(|| {
+                    push.is_none()
+                        .then(|| grasps.first().filter(|g| g.valid))
+                        .flatten()
+                });
+                if let Some(g) = chosen {
+                    attempts += 1;
+                    let judge = render(&judge_k, &judge_T, tray, &robjs);
+                    let mut visib = vec![0u32; objects.len()];
+                    for id in &judge.instance {
+                        if *id > 0 {
+                            visib[*id as usize - 1] += 1;
                         }
-                    })
-                    .collect();
-                let grasps =
-                    parcel_grasps(&depth, &table, &k, &up_camera, cfg, 1).unwrap_or_default();
-                let picked = grasps.first().filter(|g| g.valid).and_then(|g| {
+                    }
+                    let vis: Vec<f64> = visib
+                        .iter()
+                        .zip(&judge.full_masks)
+                        .map(|(v, m)| {
+                            if m.is_empty() {
+                                0.0
+                            } else {
+                                f64::from(*v) / m.len() as f64
+                            }
+                        })
+                        .collect();
                     let col = (g.pixel[0] as u32).min(k.width - 1);
                     let row = (g.pixel[1] as u32).min(k.height - 1);
                     let id = r.instance[(row * k.width + col) as usize];
@@ -194,78 +387,119 @@ pub fn run(
                         world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
                     let world_z =
                         world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
-                    pick_succeeds(&objects, id, &vis, &world_p, &world_z, cfg.cup_radius_m)
-                });
-                match picked {
-                    Some(local) => {
-                        let index = objects[local].0;
-                        if !failed_on[index] {
-                            first_ok += 1;
+                    match judge_pick(&objects, id, &vis, &world_p, &world_z, cfg.cup_radius_m) {
+                        Ok(local) => {
+                            let index = objects[local].0;
+                            if !failed_on[index] {
+                                first_ok += 1;
+                            }
+                            pile.remove(index);
+                            remaining.retain(|i| *i != index);
+                            failed_at.clear();
+                            pushed_from.clear();
                         }
-                        pile.remove(index);
-                        remaining.retain(|i| *i != index);
+                        Err(why) => {
+                            failures.add(why);
+                            failed_at.push(world_p);
+                            // The cup pressing on a parcel it cannot hold disturbs it.
+                            if id > 0 {
+                                let touched = objects[id as usize - 1].0;
+                                failed_on[touched] = true;
+                                let a = rng.random_range(0.0..std::f64::consts::TAU);
+                                pile.nudge(
+                                    touched,
+                                    Vector3::new(0.3 * a.cos(), 0.3 * a.sin(), 0.5),
+                                );
+                            }
+                        }
                     }
-                    None => {
-                        // A failed pick disturbs the parcel under the cup (or the top one).
-                        let touched = grasps
-                            .first()
-                            .map(|g| {
-                                let col = (g.pixel[0] as u32).min(k.width - 1);
-                                let row = (g.pixel[1] as u32).min(k.height - 1);
-                                r.instance[(row * k.width + col) as usize]
-                            })
-                            .filter(|id| *id > 0)
-                            .map(|id| objects[id as usize - 1].0)
-                            .unwrap_or(remaining[rng.random_range(0..remaining.len())]);
-                        failed_on[touched] = true;
-                        let a = rng.random_range(0.0..std::f64::consts::TAU);
-                        pile.nudge(touched, Vector3::new(0.3 * a.cos(), 0.3 * a.sin(), 0.5));
-                    }
+                } else if let Some(push) = push {
+                    pushes += 1;
+                    pushed_from.push(push.start);
+                    let contact = world_T_camera * push.start;
+                    let dir = world_T_camera.rotation * push.direction;
+                    let above = contact
+                        + Vector3::z() * (push.top_height_m - contact.z + PUSH_APPROACH_M).max(0.0);
+                    let end = contact + dir * push.travel_m;
+                    pile.push_with_tool(
+                        &[above, contact, end, end + Vector3::z() * PUSH_APPROACH_M],
+                        PUSH_TOOL_RADIUS_M,
+                        PUSH_TOOL_SHAFT_M,
+                        PUSH_SPEED_M_S,
+                    );
+                } else {
+                    // The robot sees no parcel, or none it can grasp or push.
+                    break;
                 }
                 pile.settle(10);
             }
             attempts_sum += attempts;
+            pushes_sum += pushes;
+            picked_sum += n - remaining.len();
             if remaining.is_empty() {
                 cleared += 1;
+            }
+            for &i in &remaining {
+                if in_camera_view(&pile, i) {
+                    in_view += 1;
+                } else {
+                    out_of_view += 1;
+                }
             }
             progress();
         }
         let parcels_total = n * runs;
         all_attempts += attempts_sum;
+        all_pushes += pushes_sum;
         all_parcels += parcels_total;
+        all_picked += picked_sum;
         all_first += first_ok;
         all_cleared += cleared;
         all_runs += runs;
+        all_failures.merge(&failures);
+        let failed = attempts_sum - picked_sum;
         reports.push(ScenarioReport {
             parcels: n,
             runs,
             average_attempts: attempts_sum as f64 / runs as f64,
+            average_pushes: pushes_sum as f64 / runs as f64,
             cleared_pct: 100.0 * cleared as f64 / runs as f64,
-            additional_grasps_pct: 100.0 * (attempts_sum as f64 - parcels_total as f64)
-                / parcels_total as f64,
+            additional_grasps_pct: 100.0 * failed as f64 / parcels_total as f64,
+            additional_actions_pct: 100.0 * (failed + pushes_sum) as f64 / parcels_total as f64,
             first_attempt_success_pct: 100.0 * first_ok as f64 / parcels_total as f64,
+            dropped_out_of_view: dropped_out,
+            left_out_of_view: out_of_view,
+            left_in_view: in_view,
+            failures,
         });
     }
+    let all_failed = all_attempts - all_picked;
+    let per = |x: usize| 100.0 * x as f64 / all_parcels.max(1) as f64;
     ClearingReport {
         scenarios: reports,
-        additional_grasps_pct: 100.0 * (all_attempts as f64 - all_parcels as f64)
-            / all_parcels.max(1) as f64,
+        additional_grasps_pct: per(all_failed),
+        additional_actions_pct: per(all_failed + all_pushes),
         cleared_pct: 100.0 * all_cleared as f64 / all_runs.max(1) as f64,
-        first_attempt_success_pct: 100.0 * all_first as f64 / all_parcels.max(1) as f64,
+        first_attempt_success_pct: per(all_first),
+        failures: all_failures,
     }
 }
 
 /// The report as a Table 5.1-style text table.
 pub fn format_table(r: &ClearingReport) -> String {
     let mut s = format!(
-        "{:>8} {:>5} {:>14} {:>14} {:>10} {:>12} {:>14}\n",
+        "{:>8} {:>5} {:>13} {:>13} {:>11} {:>10} {:>13} {:>10} {:>12} {:>12} {:>13}\n",
         "parcels",
         "runs",
         "avg attempts",
-        "seed Tab. 5.1",
+        "seed Tab 5.1",
+        "avg pushes",
         "cleared %",
         "additional %",
-        "first-try %"
+        "actions %",
+        "first-try %",
+        "left in/out",
+        "dropped out"
     );
     for sc in &r.scenarios {
         let seed = SCENARIO_PARCELS
@@ -274,19 +508,33 @@ pub fn format_table(r: &ClearingReport) -> String {
             .map(|i| format!("{:.1}", SEED_AVERAGE_ATTEMPTS[i]))
             .unwrap_or_else(|| "-".into());
         s.push_str(&format!(
-            "{:>8} {:>5} {:>14.2} {:>14} {:>10.1} {:>12.2} {:>14.1}\n",
+            "{:>8} {:>5} {:>13.2} {:>13} {:>11.2} {:>10.1} {:>13.2} {:>10.2} {:>12.1} {:>12} {:>13}\n",
             sc.parcels,
             sc.runs,
             sc.average_attempts,
             seed,
+            sc.average_pushes,
             sc.cleared_pct,
             sc.additional_grasps_pct,
-            sc.first_attempt_success_pct
+            sc.additional_actions_pct,
+            sc.first_attempt_success_pct,
+            format!("{}/{}", sc.left_in_view, sc.left_out_of_view),
+            sc.dropped_out_of_view
         ));
     }
     s.push_str(&format!(
-        "overall: {:.2} % additional grasps (seed 4.37 %), {:.1} % cleared (seed 100 %), {:.1} % first-attempt (seed 94.1 %)\n",
-        r.additional_grasps_pct, r.cleared_pct, r.first_attempt_success_pct
+        "overall: {:.2} % additional grasps (seed 4.37 %), {:.2} % additional actions (grasps + pushes), {:.1} % cleared (seed 100 %), {:.1} % first-attempt (seed 94.1 %)\n",
+        r.additional_grasps_pct, r.additional_actions_pct, r.cleared_pct, r.first_attempt_success_pct
+    ));
+    let f = &r.failures;
+    s.push_str(&format!(
+        "failed grasp attempts: {} (covered {}, over an edge {}, not flat {}, ray missed {}, on the table {})\n",
+        f.total(),
+        f.covered,
+        f.over_edge,
+        f.not_flat,
+        f.missed,
+        f.no_parcel
     ));
     s
 }
@@ -305,7 +553,7 @@ mod tests {
             ..ParcelConfig::default()
         };
         let mut runs = 0;
-        let r = run(&[1, 5], 2, 1, &sensor, &cfg, || runs += 1);
+        let r = run(&[1, 5], 2, 1, &sensor, &cfg, None, || runs += 1);
         assert_eq!(runs, 4);
         assert_eq!(r.scenarios.len(), 2);
         assert_eq!(r.cleared_pct, 100.0, "{r:?}");
@@ -314,6 +562,92 @@ mod tests {
         for sc in &r.scenarios {
             assert!(sc.average_attempts >= sc.parcels as f64, "{sc:?}");
         }
+    }
+
+    /// The tool pushes a parcel fast towards the tray's rim: the rim stops it.
+    #[test]
+    fn a_parcel_pushed_towards_the_rim_stays_in_the_tray() {
+        let mut pile = crate::scene::physics::PhysicsPile::new(Some(&TRAY));
+        let h = [0.05, 0.04, 0.03];
+        let x0 = TRAY.inner_length_m / 2.0 - 0.10;
+        let i = pile.add(
+            &Shape::Cuboid { half_extents_m: h },
+            &Isometry3::translation(x0, 0.0, h[2] + 0.001),
+        );
+        pile.settle(10);
+        let start = Point3::new(x0 - h[0] - 0.02, 0.0, 0.02);
+        // The tool stops where the parcel's far side would be 5 mm short of
+        // the rim; the parcel slides on into it.
+        let end = Point3::new(
+            TRAY.inner_length_m / 2.0 - 0.005 - 2.0 * h[0] - PUSH_TOOL_RADIUS_M,
+            0.0,
+            0.02,
+        );
+        pile.push_with_tool(
+            &[
+                start + Vector3::z() * 0.1,
+                start,
+                end,
+                end + Vector3::z() * 0.1,
+            ],
+            PUSH_TOOL_RADIUS_M,
+            PUSH_TOOL_SHAFT_M,
+            2.0 * PUSH_SPEED_M_S,
+        );
+        pile.settle(10);
+        let p = pile.pose(i).unwrap().translation.vector;
+        assert!(p.x > x0 + 0.02, "the tool pushed it: {p}");
+        assert!(
+            p.x + h[0] <= TRAY.inner_length_m / 2.0 + 0.003 && p.z < h[2] + 0.01,
+            "it stays on the tray floor against the rim: {p}"
+        );
+    }
+
+    /// The rim is part of the table calibration: no suction point on it, and
+    /// a parcel standing near it is toppled away from it.
+    #[test]
+    fn the_rim_gives_no_grasp_and_pushes_keep_clear_of_it() {
+        let sensor = Sensor::zivid().with_width(960);
+        let k = sensor.intrinsics;
+        let cfg = ParcelConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..ParcelConfig::default()
+        };
+        let world_T_camera = look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut image = |objects: &[RenderObject<'_>]| {
+            let r = render(&k, &world_T_camera, Some(&TRAY), objects);
+            let mut d = r.depth_m.clone();
+            sensor.noise.apply(&mut d, &r.cos_incidence, &mut rng);
+            crate::depth::DepthImage::from_vec(k.width, k.height, d).unwrap()
+        };
+        let table = image(&[]);
+        let empty = image(&[]);
+        let g = parcel_grasps(&empty, &table, &k, &up, &cfg, 4).unwrap_or_default();
+        assert!(g.iter().all(|g| !g.valid), "{g:?}");
+        // A parcel standing on its narrow face 60 mm from the +x rim.
+        let h = [0.02, 0.06, 0.06];
+        let x = TRAY.inner_length_m / 2.0 - 0.06 - h[0];
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let depth = image(&[RenderObject {
+            shape: &shape,
+            world_T_object: Isometry3::translation(x, 0.0, h[2]),
+        }]);
+        for g in parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap() {
+            let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+            assert!((p.x - x).abs() < h[0] + 0.002, "grasp off the parcel: {p}");
+        }
+        let push = topple_push(&depth, &table, &k, &up, &cfg, PUSH_TOOL_RADIUS_M, &[])
+            .unwrap()
+            .expect("a push");
+        let dir = world_T_camera.rotation * push.direction;
+        let end = world_T_camera * (push.start + push.direction * push.travel_m);
+        assert!(dir.x < 0.0, "pushed away from the rim: {dir}");
+        assert!(
+            end.x.abs() + PUSH_TOOL_RADIUS_M < TRAY.inner_length_m / 2.0,
+            "{end}"
+        );
     }
 
     #[test]

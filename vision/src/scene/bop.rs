@@ -1,4 +1,4 @@
-//! Writer for the BOP dataset layout (https://bop.felk.cvut.cz format).
+//! Writer for the BOP dataset layout (<https://bop.felk.cvut.cz> format).
 //!
 //! ```text
 //! OUT/camera.json                      BOP camera (fx, fy, cx, cy, width, height, depth_scale)

@@ -3,7 +3,7 @@
 //!
 //! - [`objects`]: classes, shapes, the bin.
 //! - [`physics`]: the rigid-body drop.
-//! - [`render`]: ray-cast depth and masks.
+//! - [`render`](mod@render): ray-cast depth and masks.
 //! - [`noise`]: sensor noise models.
 //! - [`bop`]: the BOP dataset writer.
 
