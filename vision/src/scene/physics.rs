@@ -154,17 +154,23 @@ impl PhysicsPile {
     /// Removes body `index` (a picked object); the rest wake up.
     pub fn remove(&mut self, index: usize) {
         if let Some(h) = self.handles.get_mut(index).and_then(Option::take) {
-            self.bodies.remove(
-                h,
-                &mut self.islands,
-                &mut self.colliders,
-                &mut self.impulse_joints,
-                &mut self.multibody_joints,
-                true,
-            );
-            for (_, b) in self.bodies.iter_mut() {
-                b.wake_up(true);
-            }
+            self.remove_body(h);
+        }
+    }
+
+    /// Removes a body with its colliders and wakes the rest, which may have
+    /// rested on it.
+    fn remove_body(&mut self, h: RigidBodyHandle) {
+        self.bodies.remove(
+            h,
+            &mut self.islands,
+            &mut self.colliders,
+            &mut self.impulse_joints,
+            &mut self.multibody_joints,
+            true,
+        );
+        for (_, b) in self.bodies.iter_mut() {
+            b.wake_up(true);
         }
     }
 
@@ -225,17 +231,7 @@ impl PhysicsPile {
                 steps += 1;
             }
         }
-        self.bodies.remove(
-            tool,
-            &mut self.islands,
-            &mut self.colliders,
-            &mut self.impulse_joints,
-            &mut self.multibody_joints,
-            true,
-        );
-        for (_, b) in self.bodies.iter_mut() {
-            b.wake_up(true);
-        }
+        self.remove_body(tool);
         steps
     }
 
