@@ -354,6 +354,12 @@ impl HostSession {
         self.clock.fit()
     }
 
+    /// Clock exchanges in the estimator's window (each a reply matched to
+    /// its request), whether or not the fit kept them.
+    pub fn clock_exchanges(&self) -> usize {
+        self.clock.len()
+    }
+
     /// Writes the next frame into `out` if one is due, adding a heartbeat
     /// when the link has been quiet for the heartbeat period.
     pub fn poll_transmit(&mut self, now_us: u64, out: &mut [u8]) -> Option<usize> {

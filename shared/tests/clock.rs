@@ -90,3 +90,38 @@ fn no_estimate_before_enough_samples() {
     }
     assert!(est.fit().is_none());
 }
+
+#[test]
+fn one_fast_exchange_leaves_few_samples_kept_but_the_window_full() {
+    // What a loaded host sees: one lucky 150 µs round trip, the rest near
+    // 1 ms. The fit keeps only round trips within 200 µs of the fastest, so
+    // it uses few of the exchanges; `len` still counts all of them, which is
+    // what the streamer waits for before it schedules a trajectory.
+    let mut est = ClockEstimator::<CLOCK_WINDOW>::new(ClockConfig::default());
+    let mut t = 1_000_000u64;
+    let mut push = |est: &mut ClockEstimator<CLOCK_WINDOW>, rtt: u64| {
+        est.add(ClockSample {
+            host_send_us: t,
+            controller_us: t + 5_000 + rtt / 2,
+            host_recv_us: t + rtt,
+        });
+        t += 5_000;
+    };
+    push(&mut est, 150);
+    for k in 0..40 {
+        push(&mut est, 900 + (k % 7) * 40);
+    }
+    for _ in 0..2 {
+        push(&mut est, 300);
+    }
+    assert_eq!(est.len(), 43);
+    assert!(
+        est.fit().is_none(),
+        "1 + 2 kept, at least 4 needed: {:?}",
+        est.fit()
+    );
+    push(&mut est, 320);
+    let fit = est.fit().expect("4 kept");
+    assert_eq!((fit.samples_used, est.len()), (4, 44));
+    assert!((fit.offset_us - 5_000.0).abs() < 1.0, "{fit:?}");
+}

@@ -298,7 +298,9 @@ mod tests {
         };
         let (report, seen, _) = stream_over_pty(trajectory(1.0), options).await;
         let fit = report.clock.expect("clock fit");
-        assert!(fit.samples_used >= 8);
+        // The fit's own minimum; a loaded machine leaves few exchanges
+        // within 200 µs of the fastest.
+        assert!(fit.samples_used >= 4);
         // Both clocks derive from one Instant: controller − host is exactly
         // 7 s − 3 s; the fit may err by the round trip's asymmetry only.
         // Each kept sample's midpoint is within half its round trip, and the

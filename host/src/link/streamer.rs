@@ -54,7 +54,8 @@ pub struct StreamOptions {
     pub watchdog_ms: u32,
     /// Host heartbeat period when nothing else is sent, µs.
     pub heartbeat_us: u64,
-    /// Clock exchanges fitted before the trajectory is scheduled.
+    /// Clock exchanges completed before the trajectory is scheduled (the
+    /// fit itself needs at least 4 of them within 200 µs of the fastest).
     pub clock_samples: usize,
     /// Period of clock requests while syncing, µs.
     pub clock_interval_us: u64,
@@ -730,10 +731,13 @@ impl Streamer {
             }
             StreamPhase::Syncing => {
                 self.clock_requests(now_us, self.options.clock_interval_us);
-                let ready = self
-                    .session
-                    .clock()
-                    .is_some_and(|f| f.samples_used >= self.options.clock_samples);
+                // Enough exchanges, and a fit: the estimator keeps only the
+                // fastest round trips (within 200 µs of the window's
+                // minimum), and on a loaded host one lucky fast exchange
+                // can leave fewer than `clock_samples` of them for a long
+                // time; its own minimum (4) is what a fit needs.
+                let ready = self.session.clock_exchanges() >= self.options.clock_samples
+                    && self.session.clock().is_some();
                 if ready {
                     self.begin(now_us);
                 } else if self.since(now_us) > self.options.connect_timeout_us {
