@@ -373,7 +373,16 @@ impl ThrowTrial {
             .ok_or(ThrowError::NoRelease)?;
         let (planned_state, planned_flight) = self.planned()?;
         let target = self.target_m.unwrap_or(planned_flight.p_m);
-        let outcome_text = format!("{:?}", report.outcome);
+        // What a failed run needs to be diagnosed: how far the stream got.
+        let outcome_text = format!(
+            "{:?}; {} of {} knots sent, min lead {:?} µs, srtt {:?} µs, {:?}",
+            report.outcome,
+            report.knots_sent,
+            self.trajectory.knots.len(),
+            report.min_lead_us,
+            report.srtt_us,
+            report.link
+        );
         let start = report
             .events
             .iter()
