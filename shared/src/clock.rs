@@ -7,8 +7,9 @@
 //! round trip, `c − (t0 + t2)/2` samples the offset with an error of at most
 //! half the round-trip asymmetry. The estimator keeps the last `N` samples,
 //! rejects those whose round trip is well above the window's minimum (they
-//! carry the most asymmetric queuing delay), and fits offset and drift by
-//! least squares over the rest.
+//! carry the most asymmetric queuing delay) but always keeps the
+//! `min_samples` fastest, and fits offset and drift by least squares over
+//! them, the drift clamped to a physically plausible bound.
 
 use heapless::Deque;
 
@@ -31,6 +32,10 @@ pub struct ClockConfig {
     pub rtt_margin_us: u64,
     /// Samples needed before an estimate is given.
     pub min_samples: usize,
+    /// Largest plausible drift between the two clocks, ppm: a fitted slope
+    /// beyond it (a few fast exchanges over a short baseline) is clamped.
+    /// Quartz oscillators stay within ±100 ppm.
+    pub max_drift_ppm: f64,
 }
 
 impl Default for ClockConfig {
@@ -38,6 +43,7 @@ impl Default for ClockConfig {
         Self {
             rtt_margin_us: 200,
             min_samples: 4,
+            max_drift_ppm: 500.0,
         }
     }
 }
@@ -128,7 +134,14 @@ impl<const N: usize> ClockEstimator<N> {
         let mut rtts: heapless::Vec<u64, N> = self.samples.iter().map(rtt).collect();
         rtts.sort_unstable();
         let median = rtts.get(rtts.len() / 2).copied().unwrap_or(min_rtt);
-        let cutoff = median.min(min_rtt + self.config.rtt_margin_us);
+        // At least the `min_samples` fastest, so that one exceptionally
+        // fast exchange cannot leave too few to fit (the host would lose
+        // its clock mid-stream and stop sending knots).
+        let floor = rtts
+            .get(self.config.min_samples.max(1) - 1)
+            .copied()
+            .unwrap_or(u64::MAX);
+        let cutoff = median.min(min_rtt + self.config.rtt_margin_us).max(floor);
         let keep = |s: &&ClockSample| rtt(s) <= cutoff;
         let n = self.samples.iter().filter(keep).count();
         if n < self.config.min_samples.max(1) {
@@ -154,7 +167,12 @@ impl<const N: usize> ClockEstimator<N> {
             sy += y;
         }
         let y_mean = sy / n as f64;
-        let slope = if sxx > 1.0 { sxy / sxx } else { 0.0 };
+        let max = self.config.max_drift_ppm.abs() * 1e-6;
+        let slope = if sxx > 1.0 {
+            (sxy / sxx).clamp(-max, max)
+        } else {
+            0.0
+        };
         let host_ref = first as f64 + x_mean;
         let host_ref_us = round_non_negative(host_ref);
         Some(ClockFit {

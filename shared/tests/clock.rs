@@ -92,11 +92,10 @@ fn no_estimate_before_enough_samples() {
 }
 
 #[test]
-fn one_fast_exchange_leaves_few_samples_kept_but_the_window_full() {
-    // What a loaded host sees: one lucky 150 µs round trip, the rest near
-    // 1 ms. The fit keeps only round trips within 200 µs of the fastest, so
-    // it uses few of the exchanges; `len` still counts all of them, which is
-    // what the streamer waits for before it schedules a trajectory.
+fn one_exceptionally_fast_exchange_never_takes_the_fit_away() {
+    // What a loaded host sees: a lucky 150 µs round trip among ones near
+    // 1 ms. Within 200 µs of it lie only three exchanges; the fit still
+    // keeps the 4 fastest (its minimum), so it never disappears mid-stream.
     let mut est = ClockEstimator::<CLOCK_WINDOW>::new(ClockConfig::default());
     let mut t = 1_000_000u64;
     let mut push = |est: &mut ClockEstimator<CLOCK_WINDOW>, rtt: u64| {
@@ -107,21 +106,17 @@ fn one_fast_exchange_leaves_few_samples_kept_but_the_window_full() {
         });
         t += 5_000;
     };
-    push(&mut est, 150);
     for k in 0..40 {
         push(&mut est, 900 + (k % 7) * 40);
     }
-    for _ in 0..2 {
-        push(&mut est, 300);
-    }
-    assert_eq!(est.len(), 43);
-    assert!(
-        est.fit().is_none(),
-        "1 + 2 kept, at least 4 needed: {:?}",
-        est.fit()
-    );
-    push(&mut est, 320);
-    let fit = est.fit().expect("4 kept");
-    assert_eq!((fit.samples_used, est.len()), (4, 44));
+    let before = est.fit().expect("a fit from the slow exchanges");
+    push(&mut est, 150);
+    push(&mut est, 300);
+    push(&mut est, 300);
+    let fit = est.fit().expect("still a fit");
+    assert!(fit.samples_used >= 4, "{fit:?}");
+    assert_eq!(fit.min_rtt_us, 150);
     assert!((fit.offset_us - 5_000.0).abs() < 1.0, "{fit:?}");
+    assert!(before.samples_used >= 4);
+    assert!(fit.drift_ppm.abs() <= 500.0);
 }
