@@ -55,7 +55,7 @@ pub struct StreamOptions {
     /// Host heartbeat period when nothing else is sent, µs.
     pub heartbeat_us: u64,
     /// Clock exchanges completed before the trajectory is scheduled (the
-    /// fit itself needs at least 4 of them within 200 µs of the fastest).
+    /// fit uses the fastest of them, at least 4).
     pub clock_samples: usize,
     /// Period of clock requests while syncing, µs.
     pub clock_interval_us: u64,
@@ -733,9 +733,8 @@ impl Streamer {
                 self.clock_requests(now_us, self.options.clock_interval_us);
                 // Enough exchanges, and a fit: the estimator keeps only the
                 // fastest round trips (within 200 µs of the window's
-                // minimum), and on a loaded host one lucky fast exchange
-                // can leave fewer than `clock_samples` of them for a long
-                // time; its own minimum (4) is what a fit needs.
+                // minimum, at least 4), so on a loaded host far fewer than
+                // `clock_samples` may be kept for a long time.
                 let ready = self.session.clock_exchanges() >= self.options.clock_samples
                     && self.session.clock().is_some();
                 if ready {
