@@ -160,27 +160,7 @@ pub enum PickFailure {
 }
 
 /// Judges a pick on the ground truth: the index (into `objects`) of the
-/// parcel picked, or `None` when the pick fails.
-pub fn pick_succeeds(
-    objects: &[(usize, Shape, nalgebra::Isometry3<f64>)],
-    instance_at_pixel: u16,
-    visible_fraction: &[f64],
-    world_p: &Point3<f64>,
-    world_approach: &Vector3<f64>,
-    cup_radius_m: f64,
-) -> Option<usize> {
-    judge_pick(
-        objects,
-        instance_at_pixel,
-        visible_fraction,
-        world_p,
-        world_approach,
-        cup_radius_m,
-    )
-    .ok()
-}
-
-/// [`pick_succeeds`] with the reason of a refusal.
+/// parcel picked, or why the pick fails.
 pub fn judge_pick(
     objects: &[(usize, Shape, nalgebra::Isometry3<f64>)],
     instance_at_pixel: u16,
@@ -661,38 +641,41 @@ mod tests {
         let down = Vector3::new(0.0, 0.0, -1.0);
         let top = 2.0 * h[2];
         assert_eq!(
-            pick_succeeds(
+            judge_pick(
                 &objects,
                 1,
                 &[1.0],
                 &Point3::new(0.01, 0.0, top),
                 &down,
                 0.015
-            ),
+            )
+            .ok(),
             Some(0)
         );
         // Cup hanging 5 mm over the edge.
         assert_eq!(
-            pick_succeeds(
+            judge_pick(
                 &objects,
                 1,
                 &[1.0],
                 &Point3::new(0.07, 0.0, top),
                 &down,
                 0.015
-            ),
+            )
+            .ok(),
             None
         );
         // Something lies on it.
         assert_eq!(
-            pick_succeeds(
+            judge_pick(
                 &objects,
                 1,
                 &[0.5],
                 &Point3::new(0.01, 0.0, top),
                 &down,
                 0.015
-            ),
+            )
+            .ok(),
             None
         );
     }
