@@ -43,9 +43,14 @@ const JUDGE_HEIGHT_M: f64 = 30.0;
 
 /// Grasp candidates (valid ones, best first) asked of parcel mode each step.
 const GRASP_CANDIDATES: usize = 4;
-/// A grasp this close (horizontally) to one that failed since the last
-/// successful pick is tried only when nothing else is left, metres.
-pub const RETRY_RADIUS_M: f64 = 0.05;
+/// A grasp this close (horizontally) to one that failed, while the scene
+/// there has not changed, is tried only when nothing else is left, metres
+/// (about a parcel's half length: another spot on the face a grasp failed
+/// on fails for the same reason).
+pub const RETRY_RADIUS_M: f64 = 0.12;
+/// Radius around a failed grasp in which the robot looks for a change of
+/// the scene, metres.
+pub const RETRY_CHANGE_RADIUS_M: f64 = 0.05;
 /// Radius of the tool tip that pushes parcels over, metres.
 pub const PUSH_TOOL_RADIUS_M: f64 = 0.01;
 /// Length of the push tool's shaft above its tip, metres.
@@ -54,6 +59,58 @@ const PUSH_TOOL_SHAFT_M: f64 = 0.15;
 const PUSH_SPEED_M_S: f64 = 0.15;
 /// Height above the parcel's top at which the push tool starts to come down, metres.
 const PUSH_APPROACH_M: f64 = 0.05;
+
+/// Share of the depth pixels around a failed grasp (within [`RETRY_CHANGE_RADIUS_M`])
+/// that must have moved by more than [`RETRY_CHANGE_M`] before the robot
+/// tries the spot again.
+pub const RETRY_CHANGED_FRACTION: f64 = 0.2;
+/// Depth change that counts as "moved", metres.
+pub const RETRY_CHANGE_M: f32 = 0.005;
+
+/// A grasp that failed, as the robot remembers it.
+struct FailedGrasp {
+    /// Where the cup was, world frame.
+    world_p: Point3<f64>,
+    /// The depth image seen after the failure had settled.
+    seen: Option<Vec<f32>>,
+}
+
+/// Share of the pixels within [`RETRY_CHANGE_RADIUS_M`] of `camera_p` (camera frame)
+/// whose depth differs between `now` and `then` by more than
+/// [`RETRY_CHANGE_M`] (a pixel valid in one image only counts as changed);
+/// 1 when the point is outside the view.
+fn changed_fraction(
+    now: &crate::depth::DepthImage,
+    then: &[f32],
+    k: &crate::camera::Intrinsics,
+    camera_p: &Point3<f64>,
+) -> f64 {
+    let Some((c0, r0)) = k.pixel_of(camera_p) else {
+        return 1.0;
+    };
+    let rp = (RETRY_CHANGE_RADIUS_M * k.fx / camera_p.z.max(0.1)).ceil() as i64;
+    let (w, h) = (i64::from(now.width), i64::from(now.height));
+    let (mut all, mut moved) = (0usize, 0usize);
+    for r in (i64::from(r0) - rp).max(0)..=(i64::from(r0) + rp).min(h - 1) {
+        for c in (i64::from(c0) - rp).max(0)..=(i64::from(c0) + rp).min(w - 1) {
+            let (dc, dr) = (c - i64::from(c0), r - i64::from(r0));
+            if dc * dc + dr * dr > rp * rp {
+                continue;
+            }
+            let i = (r * w + c) as usize;
+            let (a, b) = (now.data_m[i], then[i]);
+            all += 1;
+            if (a > 0.0) != (b > 0.0) || (a - b).abs() > RETRY_CHANGE_M {
+                moved += 1;
+            }
+        }
+    }
+    if all == 0 {
+        1.0
+    } else {
+        moved as f64 / all as f64
+    }
+}
 
 /// Result of one scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -215,13 +272,17 @@ pub fn judge_pick(
 /// makes a grasp attempt, which the ground truth judges ([`judge_pick`]); a
 /// failed attempt disturbs the parcel under the cup. Without one it plans a
 /// [`topple_push`] from the depth image and the tool pushes in the
-/// simulation. Until its next successful pick the robot remembers where
-/// its grasps failed (as a vacuum sensor would tell it) and where its tool
-/// came down: a grasp within [`RETRY_RADIUS_M`] of a failed one gives way
-/// to other grasps and then to a push, and a push is planned from a new
-/// place first; the same again only when nothing else is left. A run ends when the robot sees no parcel, finds neither a
-/// grasp nor a push, or has used 3 N + 5 actions; it counts as cleared only
-/// when no parcel is left on the table, in view or not.
+/// simulation. The robot remembers where its grasps failed (as a vacuum
+/// sensor would tell it) together with the depth image it saw next, until
+/// [`RETRY_CHANGED_FRACTION`] of the pixels within [`RETRY_CHANGE_RADIUS_M`]
+/// have moved (a parcel on top taken off or pushed away): while it does, a
+/// grasp within [`RETRY_RADIUS_M`] of a failed one gives way to other grasps
+/// and then to a push. Until its next successful pick it also remembers
+/// where its tool came down, and a push is planned from a new place first.
+/// The same again only when nothing else is left. A run ends when the robot
+/// sees no parcel, finds neither a grasp nor a push, or has used 3 N + 5
+/// actions; it counts as cleared only when no parcel is left on the table,
+/// in view or not.
 pub fn run(
     scenarios: &[usize],
     runs: usize,
@@ -278,8 +339,8 @@ pub fn run(
                 .count();
             let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
-            // Where the robot's grasps failed since its last successful pick.
-            let mut failed_at: Vec<Point3<f64>> = Vec::new();
+            // Where the robot's grasps failed, until the scene there changes.
+            let mut failed_at: Vec<FailedGrasp> = Vec::new();
             // Where the tool came down (camera frame) since the last successful pick.
             let mut pushed_from: Vec<Point3<f64>> = Vec::new();
             let max_actions = 3 * n + 5;
@@ -303,6 +364,19 @@ pub fn run(
                     height: k.height,
                     data_m: data,
                 };
+                // What the camera saw after a failed grasp; once the scene
+                // around it has changed (a parcel taken off or pushed away),
+                // the spot is worth trying again.
+                failed_at.retain_mut(|f| match &f.seen {
+                    None => {
+                        f.seen = Some(depth.data_m.clone());
+                        true
+                    }
+                    Some(then) => {
+                        changed_fraction(&depth, then, &k, &(camera_T_world * f.world_p))
+                            < RETRY_CHANGED_FRACTION
+                    }
+                });
                 let grasps = parcel_grasps(&depth, &table, &k, &up_camera, cfg, GRASP_CANDIDATES)
                     .unwrap_or_default();
                 let world_of =
@@ -313,7 +387,7 @@ pub fn run(
                     let p = world_of(g);
                     failed_at
                         .iter()
-                        .all(|f| (p - f).xy().norm() >= RETRY_RADIUS_M)
+                        .all(|f| (p - f.world_p).xy().norm() >= RETRY_RADIUS_M)
                 });
                 let push = if fresh.is_none() {
                     // A push that was made since the last pick did not help:
@@ -375,12 +449,14 @@ pub fn run(
                             }
                             pile.remove(index);
                             remaining.retain(|i| *i != index);
-                            failed_at.clear();
                             pushed_from.clear();
                         }
                         Err(why) => {
                             failures.add(why);
-                            failed_at.push(world_p);
+                            failed_at.push(FailedGrasp {
+                                world_p,
+                                seen: None,
+                            });
                             // The cup pressing on a parcel it cannot hold disturbs it.
                             if id > 0 {
                                 let touched = objects[id as usize - 1].0;
@@ -542,6 +618,54 @@ mod tests {
         for sc in &r.scenarios {
             assert!(sc.average_attempts >= sc.parcels as f64, "{sc:?}");
         }
+    }
+
+    /// The scene around a failed grasp counts as changed only when enough
+    /// of it moved: a few noisy pixels do not free the spot, a parcel taken
+    /// off the top does, and a spot outside the view is always free.
+    #[test]
+    fn a_failed_spot_is_retried_once_the_scene_around_it_has_changed() {
+        let k = crate::camera::Intrinsics::from_hfov(320, 200, 42.6f64.to_radians());
+        let then = vec![1.2f32; (k.width * k.height) as usize];
+        let image = |data_m: Vec<f32>| crate::depth::DepthImage {
+            width: k.width,
+            height: k.height,
+            data_m,
+        };
+        let centre = Point3::new(0.0, 0.0, 1.2);
+        assert_eq!(
+            changed_fraction(&image(then.clone()), &then, &k, &centre),
+            0.0
+        );
+        // Ten noisy pixels 6 mm off.
+        let mut noisy = then.clone();
+        let (c0, r0) = k.pixel_of(&centre).unwrap();
+        for i in 0..10 {
+            noisy[((r0 + i % 3) * k.width + c0 + i) as usize] += 0.006;
+        }
+        let f = changed_fraction(&image(noisy), &then, &k, &centre);
+        assert!(f > 0.0 && f < RETRY_CHANGED_FRACTION, "{f}");
+        // A 40 mm parcel over the spot lifted away: the depth there grows.
+        let mut lifted = then.clone();
+        let rp = (RETRY_CHANGE_RADIUS_M * k.fx / 1.2) as i64;
+        for r in 0..k.height {
+            for c in 0..k.width {
+                let (dc, dr) = (i64::from(c) - i64::from(c0), i64::from(r) - i64::from(r0));
+                if dc.abs() <= rp / 2 && dr.abs() <= rp {
+                    lifted[(r * k.width + c) as usize] += 0.04;
+                }
+            }
+        }
+        let f = changed_fraction(&image(lifted), &then, &k, &centre);
+        assert!(f >= RETRY_CHANGED_FRACTION, "{f}");
+        // Missing depth where there was some counts as a change too.
+        let f = changed_fraction(&image(vec![0.0; then.len()]), &then, &k, &centre);
+        assert_eq!(f, 1.0);
+        let outside = Point3::new(2.0, 0.0, 1.2);
+        assert_eq!(
+            changed_fraction(&image(then.clone()), &then, &k, &outside),
+            1.0
+        );
     }
 
     /// The tool pushes a parcel fast towards the tray's rim: the rim stops it.
