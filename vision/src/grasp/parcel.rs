@@ -23,7 +23,9 @@ pub struct ParcelConfig {
     pub cup_radius_m: f64,
     /// Largest RMS deviation from a plane under the cup, metres.
     pub max_patch_rms_m: f64,
-    /// Largest tilt of the patch normal from vertical, radians.
+    /// Largest tilt of the patch normal from vertical, radians (the default,
+    /// 60°, is the suction approach limit of bin picking,
+    /// [`EstimatorConfig`](crate::grasp::EstimatorConfig)'s `max_tilt_rad`).
     pub max_tilt_rad: f64,
     /// Expected depth noise σ at 1 m, metres.
     pub sigma_at_1m_m: f64,
@@ -35,7 +37,7 @@ impl Default for ParcelConfig {
             min_height_m: 0.002,
             cup_radius_m: 0.015,
             max_patch_rms_m: 0.0008,
-            max_tilt_rad: 45f64.to_radians(),
+            max_tilt_rad: 60f64.to_radians(),
             sigma_at_1m_m: 60e-6,
         }
     }
