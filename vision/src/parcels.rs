@@ -18,12 +18,15 @@ use serde::{Deserialize, Serialize};
 pub const SCENARIO_PARCELS: [usize; 5] = [1, 5, 10, 15, 20];
 /// Seed's average attempts per scenario (Table 5.1).
 pub const SEED_AVERAGE_ATTEMPTS: [f64; 5] = [1.0, 5.3, 10.4, 16.0, 21.3];
-/// Height of the overhead camera above the table, metres.
-pub const CAMERA_HEIGHT_M: f64 = 1.25;
+/// Height of the overhead camera above the table, metres. Its view (the
+/// Zivid-class 42.6° × 27.4° field of view: 1.28 × 0.80 m at the table)
+/// holds the drop area (0.80 × 0.50 m) with a whole parcel (up to 0.20 m)
+/// lying over any of its edges and 50 mm to spare on the short side.
+pub const CAMERA_HEIGHT_M: f64 = 1.65;
 /// A clearing cell's tray (`ballista clear-parcels --tray`): a table top
 /// with a 150 mm rim whose inner footprint (0.76 × 0.48 m, the drop area)
-/// and rim (15 mm thick) lie inside the overhead camera's view (0.97 ×
-/// 0.61 m at the table, 0.85 × 0.54 m at the rim's top). Without it the
+/// and rim (15 mm thick) lie inside the overhead camera's view (1.28 ×
+/// 0.80 m at the table, 1.16 × 0.73 m at the rim's top). Without it the
 /// parcels are dropped on an open table (drop area 0.80 × 0.50 m).
 pub const TRAY: Bin = Bin {
     inner_length_m: 0.76,
