@@ -27,6 +27,18 @@ fn ok_json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// Runs `ballista args`, which must succeed, and reads the JSON it wrote to `file`.
+fn ok_file_json(args: &[&str], file: &std::path::Path) -> serde_json::Value {
+    let out = ballista(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", file.display()))
+}
+
 fn fails_with(args: &[&str], needle: &str) {
     let out = ballista(args);
     assert!(!out.status.success(), "{args:?} should fail");
@@ -105,7 +117,7 @@ fn ik_returns_solutions_that_reach_the_pose_and_the_nearest_to_the_seed() {
 fn move_writes_a_trajectory_that_ends_at_the_target() {
     let dir = temp_dir("move");
     let file = dir.join("move.json");
-    let out = ballista(&[
+    let args = [
         "move",
         "--robot",
         "ur5e",
@@ -115,14 +127,9 @@ fn move_writes_a_trajectory_that_ends_at_the_target() {
         "0.5,-1.2,1.0,-1.2,-1.57,0.4",
         "-o",
         file.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ];
     let traj: ballista_host::trajectory::Trajectory =
-        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+        serde_json::from_value(ok_file_json(&args, &file)).unwrap();
     let last = traj.knots.last().unwrap();
     assert!((last.t_s - traj.duration_s).abs() < 1e-12);
     assert!((last.q[3] + 1.2).abs() < 1e-9);
@@ -164,22 +171,18 @@ fn move_writes_a_trajectory_that_ends_at_the_target() {
 fn throw_writes_knots_with_a_release_event_and_the_predicted_landing() {
     let dir = temp_dir("throw");
     let file = dir.join("traj.json");
-    let out = ballista(&[
-        "throw",
-        "--robot",
-        "ur5e",
-        "--target",
-        "0.9,0.3,0",
-        "-o",
-        file.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let v = ok_file_json(
+        &[
+            "throw",
+            "--robot",
+            "ur5e",
+            "--target",
+            "0.9,0.3,0",
+            "-o",
+            file.to_str().unwrap(),
+        ],
+        &file,
     );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
     let landing: Vec<f64> = serde_json::from_value(v["predicted_landing_m"].clone()).unwrap();
     assert!((landing[0] - 0.9).abs() < 1e-3 && (landing[1] - 0.3).abs() < 1e-3);
     let traj: ballista_host::trajectory::Trajectory = serde_json::from_value(v).unwrap();
@@ -208,21 +211,17 @@ fn plan_turns_path_json_into_traj_json() {
             "vel_limits_rad_s": [2,2,2,3,3,3], "acc_limits_rad_s2": [5,5,5,8,8,8]}"#,
     )
     .unwrap();
-    let out = ballista(&[
-        "plan",
-        path.to_str().unwrap(),
-        "--gridpoints",
-        "500",
-        "-o",
-        traj.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let v = ok_file_json(
+        &[
+            "plan",
+            path.to_str().unwrap(),
+            "--gridpoints",
+            "500",
+            "-o",
+            traj.to_str().unwrap(),
+        ],
+        &traj,
     );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&traj).unwrap()).unwrap();
     assert_eq!(v["gridpoints"].as_u64(), Some(500));
     assert!(v["solve_time_us"].as_f64().unwrap() > 0.0);
     let duration = v["duration_s"].as_f64().unwrap();
