@@ -2,7 +2,9 @@
 //!
 //! The development machine is shared and heavily loaded, so wall-clock
 //! figures from criterion overstate the cost; this bench reads the thread's
-//! own on-CPU time from /proc/thread-self/schedstat (Linux, ns resolution).
+//! own CPU time (`CLOCK_THREAD_CPUTIME_ID`, as `ballista-host`'s cpu_time
+//! bench does). `/proc/thread-self/schedstat`, which it read before, counts
+//! in scheduler ticks (4 ms) on some kernels (this machine's among them).
 
 mod common;
 
@@ -10,14 +12,16 @@ use ballista_vision::grasp::{estimate, EstimatorConfig};
 use ballista_vision::scene::{generate_scene, Preset, SceneConfig, Sensor};
 use std::hint::black_box;
 
-/// On-CPU time of the calling thread, nanoseconds.
+/// CPU time of the calling thread, nanoseconds.
 fn thread_cpu_ns() -> u64 {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").expect("Linux schedstat");
-    s.split_whitespace()
-        .next()
-        .expect("field")
-        .parse()
-        .expect("number")
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -58,42 +58,65 @@ pub fn crease_ratio(depth: &DepthImage, t: &CreaseThresholds) -> Vec<f32> {
         .collect();
     let mut out = vec![f32::INFINITY; w * h];
     let (inv_narrow, inv_wide) = (1.0 / t.narrow_m, 1.0 / t.wide_m);
-    // |a + b − 2·m|, or None when a neighbour is missing.
-    let second = |a: f32, m: f32, b: f32| (a > 0.0 && b > 0.0).then(|| (a + b - 2.0 * m).abs());
     let s = WIDE_STEP;
+    // Branch-free per pixel (so the compiler can vectorise the rows): every
+    // second difference is computed, and a pixel with a missing neighbour
+    // (inverse depth 0) or no depth of its own gets infinity.
+    #[inline(always)]
+    fn pair(a: f32, m: f32, b: f32) -> (f32, bool) {
+        ((a + b - 2.0 * m).abs(), a > 0.0 && b > 0.0)
+    }
     for r in 1..h.saturating_sub(1) {
         let row = &inv[r * w..(r + 1) * w];
         let (up, down) = (&inv[(r - 1) * w..r * w], &inv[(r + 1) * w..(r + 2) * w]);
-        let wide_rows = (r >= s && r + s < h).then(|| {
-            (
-                &inv[(r - s) * w..(r - s + 1) * w],
-                &inv[(r + s) * w..(r + s + 1) * w],
-            )
-        });
         let zrow = &z[r * w..(r + 1) * w];
         let orow = &mut out[r * w..(r + 1) * w];
-        for c in 1..w.saturating_sub(1) {
+        let narrow = |c: usize| {
             let m = row[c];
-            if m <= 0.0 {
-                continue;
-            }
+            let (ex, okx) = pair(row[c - 1], m, row[c + 1]);
+            let (ey, oky) = pair(up[c], m, down[c]);
             let z2 = zrow[c] * zrow[c];
-            let (Some(ex), Some(ey)) =
-                (second(row[c - 1], m, row[c + 1]), second(up[c], m, down[c]))
-            else {
-                continue;
-            };
-            let mut ratio = ex.max(ey) * z2 * inv_narrow;
-            if let Some((up_s, down_s)) = wide_rows.filter(|_| c >= s && c + s < w) {
-                match (
-                    second(row[c - s], m, row[c + s]),
-                    second(up_s[c], m, down_s[c]),
-                ) {
-                    (Some(ex), Some(ey)) => ratio = ratio.max(ex.max(ey) * z2 * inv_wide),
-                    _ => continue,
-                }
+            (m, ex.max(ey) * z2 * inv_narrow, z2, m > 0.0 && okx && oky)
+        };
+        let wide_rows = r >= s && r + s < h && w > 2 * s;
+        if wide_rows {
+            let (up_s, down_s) = (
+                &inv[(r - s) * w..(r - s + 1) * w],
+                &inv[(r + s) * w..(r + s + 1) * w],
+            );
+            for c in (1..s).chain(w - s..w - 1) {
+                let (_, ratio, _, ok) = narrow(c);
+                orow[c] = if ok { ratio } else { f32::INFINITY };
             }
-            orow[c] = ratio;
+            // Columns s..w-s, as equal-length slices (no bounds checks in the loop).
+            let n = w - 2 * s;
+            let (m_, l1, r1) = (
+                &row[s..s + n],
+                &row[s - 1..s - 1 + n],
+                &row[s + 1..s + 1 + n],
+            );
+            let (u1, d1) = (&up[s..s + n], &down[s..s + n]);
+            let (ls, rs) = (&row[..n], &row[2 * s..2 * s + n]);
+            let (us, ds) = (&up_s[s..s + n], &down_s[s..s + n]);
+            let (zr, o) = (&zrow[s..s + n], &mut orow[s..s + n]);
+            for i in 0..n {
+                let m = m_[i];
+                let (ex, okx) = pair(l1[i], m, r1[i]);
+                let (ey, oky) = pair(u1[i], m, d1[i]);
+                let z2 = zr[i] * zr[i];
+                let ratio = ex.max(ey) * z2 * inv_narrow;
+                let (exw, okxw) = pair(ls[i], m, rs[i]);
+                let (eyw, okyw) = pair(us[i], m, ds[i]);
+                let ratio = ratio.max(exw.max(eyw) * z2 * inv_wide);
+                let ok = m > 0.0 && okx && oky && okxw && okyw;
+                o[i] = if ok { ratio } else { f32::INFINITY };
+            }
+        } else {
+            let last = w.saturating_sub(1);
+            for (c, o) in orow.iter_mut().enumerate().take(last).skip(1) {
+                let (_, ratio, _, ok) = narrow(c);
+                *o = if ok { ratio } else { f32::INFINITY };
+            }
         }
     }
     out
@@ -210,6 +233,84 @@ pub fn default_max_jump_m(k: &Intrinsics, z_m: f64, sigma_m: f64) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The crease ratio before it was made branch-free (test reference).
+    fn crease_ratio_reference(depth: &DepthImage, t: &CreaseThresholds) -> Vec<f32> {
+        let (w, h) = (depth.width as usize, depth.height as usize);
+        let z = &depth.data_m;
+        let inv: Vec<f32> = z
+            .iter()
+            .map(|v| if *v > 0.0 { 1.0 / v } else { 0.0 })
+            .collect();
+        let mut out = vec![f32::INFINITY; w * h];
+        let (inv_narrow, inv_wide) = (1.0 / t.narrow_m, 1.0 / t.wide_m);
+        // |a + b − 2·m|, or None when a neighbour is missing.
+        let second = |a: f32, m: f32, b: f32| (a > 0.0 && b > 0.0).then(|| (a + b - 2.0 * m).abs());
+        let s = WIDE_STEP;
+        for r in 1..h.saturating_sub(1) {
+            let row = &inv[r * w..(r + 1) * w];
+            let (up, down) = (&inv[(r - 1) * w..r * w], &inv[(r + 1) * w..(r + 2) * w]);
+            let wide_rows = (r >= s && r + s < h).then(|| {
+                (
+                    &inv[(r - s) * w..(r - s + 1) * w],
+                    &inv[(r + s) * w..(r + s + 1) * w],
+                )
+            });
+            let zrow = &z[r * w..(r + 1) * w];
+            let orow = &mut out[r * w..(r + 1) * w];
+            for c in 1..w.saturating_sub(1) {
+                let m = row[c];
+                if m <= 0.0 {
+                    continue;
+                }
+                let z2 = zrow[c] * zrow[c];
+                let (Some(ex), Some(ey)) =
+                    (second(row[c - 1], m, row[c + 1]), second(up[c], m, down[c]))
+                else {
+                    continue;
+                };
+                let mut ratio = ex.max(ey) * z2 * inv_narrow;
+                if let Some((up_s, down_s)) = wide_rows.filter(|_| c >= s && c + s < w) {
+                    match (
+                        second(row[c - s], m, row[c + s]),
+                        second(up_s[c], m, down_s[c]),
+                    ) {
+                        (Some(ex), Some(ey)) => ratio = ratio.max(ex.max(ey) * z2 * inv_wide),
+                        _ => continue,
+                    }
+                }
+                orow[c] = ratio;
+            }
+        }
+        out
+    }
+
+    /// The branch-free crease ratio equals the reference bit for bit, on a
+    /// noisy pile with holes and on images too small for the wide test.
+    #[test]
+    fn branch_free_crease_ratio_matches_the_reference() {
+        use crate::scene::{generate_scene, Preset, SceneConfig, Sensor};
+        let sensor = Sensor::realsense().with_width(320);
+        let config = SceneConfig::bin_overhead(Preset::Mix { max_objects: 20 }, sensor);
+        let scene = generate_scene(&config, 5, 0);
+        let depth = scene.views[0].depth.clone();
+        assert!(depth.data_m.contains(&0.0), "the stereo model leaves holes");
+        let t = default_crease(&sensor.intrinsics, 1.2, 0.001);
+        let same = |d: &DepthImage| {
+            let a = crease_ratio(d, &t);
+            let b = crease_ratio_reference(d, &t);
+            a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        assert!(same(&depth));
+        for (w, h) in [(3, 3), (8, 9), (9, 12), (1, 5)] {
+            let small = DepthImage {
+                width: w,
+                height: h,
+                data_m: (0..w * h).map(|i| 1.0 + 0.001 * (i % 5) as f32).collect(),
+            };
+            assert!(same(&small), "{w}x{h}");
+        }
+    }
 
     #[test]
     fn a_plane_has_no_crease_and_a_fold_has_one() {
