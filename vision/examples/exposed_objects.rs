@@ -21,28 +21,9 @@ use ballista_vision::grasp::collision::BinWalls;
 use ballista_vision::grasp::{explain, EstimatorConfig, Explanation, Frame, RegionOutcome};
 use ballista_vision::scene::objects::ObjectClass;
 use ballista_vision::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor, View};
-use ballista_vision::validate::PRESET_MAX_OBJECTS;
+use ballista_vision::validate::{exposed, tilt_deg, PRESET_MAX_OBJECTS};
 use nalgebra::Vector3;
 use std::collections::BTreeMap;
-
-/// Angle of a can's broad-face normal from up, or a bottle's axis from horizontal, degrees.
-fn tilt_deg(a: &Annotation, up: &Vector3<f64>) -> f64 {
-    let r = a.camera_T_object.rotation;
-    match a.class {
-        ObjectClass::Can => (r * Vector3::z()).dot(up).abs().clamp(0.0, 1.0).acos(),
-        _ => (r * Vector3::y()).dot(up).abs().clamp(0.0, 1.0).asin(),
-    }
-    .to_degrees()
-}
-
-fn exposed(a: &Annotation, class: ObjectClass, up: &Vector3<f64>) -> bool {
-    let limit = if class == ObjectClass::Can {
-        60.0
-    } else {
-        30.0
-    };
-    a.class == class && a.visible_fraction >= 0.95 && tilt_deg(a, up) <= limit
-}
 
 fn describe(o: &RegionOutcome) -> String {
     match o {
@@ -163,7 +144,7 @@ fn main() {
             let exposed_objects: Vec<&Annotation> = view
                 .annotations
                 .iter()
-                .filter(|a| exposed(a, class, &up))
+                .filter(|a| a.class == class && exposed(a, &up))
                 .collect();
             let is_exposed = !exposed_objects.is_empty();
             let c = &mut counts[ci];

@@ -9,16 +9,62 @@
 //! object's XZ plane, with the inferred approach projected onto that plane
 //! and y along the object's y axis; can — the nearest of the 4 grasps on the
 //! broad faces (two faces × two directions of the long axis).
+//!
+//! Beside the seed's figures the report counts, from the ground truth, the
+//! runs in which an object of the class is exposed ([`exposed`]) and how
+//! many of those got a valid grasp: the seed notes that all objects of a
+//! class can lie where no valid grasp exists, and these runs show how often
+//! the generated scenes do that.
 
 use crate::grasp::collision::BinWalls;
 use crate::grasp::{estimate, EstimatorConfig, Frame};
 use crate::scene::objects::{ObjectClass, Shape};
-use crate::scene::{bop, generate_scene, Preset, SceneConfig, Sensor};
+use crate::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// The seed's object-count presets.
 pub const PRESET_MAX_OBJECTS: [usize; 4] = [10, 20, 50, 100];
+
+/// Smallest visible fraction of an exposed object.
+pub const EXPOSED_VISIBLE_FRACTION: f64 = 0.95;
+/// Largest tilt of an exposed can's broad-face normal from up, degrees (the
+/// suction approach limit).
+pub const EXPOSED_CAN_TILT_DEG: f64 = 60.0;
+/// Largest tilt of an exposed bottle's axis from horizontal, degrees.
+pub const EXPOSED_BOTTLE_TILT_DEG: f64 = 30.0;
+
+/// Tilt of an object (camera frame, `up_camera` = world up): a can's
+/// broad-face normal from up, a bottle's axis from horizontal, degrees.
+pub fn tilt_deg(a: &Annotation, up_camera: &Vector3<f64>) -> f64 {
+    let r = a.camera_T_object.rotation;
+    match a.class {
+        ObjectClass::Bottle => (r * Vector3::y())
+            .dot(up_camera)
+            .abs()
+            .clamp(0.0, 1.0)
+            .asin(),
+        _ => (r * Vector3::z())
+            .dot(up_camera)
+            .abs()
+            .clamp(0.0, 1.0)
+            .acos(),
+    }
+    .to_degrees()
+}
+
+/// Whether the ground truth shows `a` as a pickable object of its class:
+/// at least [`EXPOSED_VISIBLE_FRACTION`] of it visible, and a can's broad
+/// face within [`EXPOSED_CAN_TILT_DEG`] of up or a bottle's axis within
+/// [`EXPOSED_BOTTLE_TILT_DEG`] of horizontal. Parcels are never counted.
+pub fn exposed(a: &Annotation, up_camera: &Vector3<f64>) -> bool {
+    let limit = match a.class {
+        ObjectClass::Can => EXPOSED_CAN_TILT_DEG,
+        ObjectClass::Bottle => EXPOSED_BOTTLE_TILT_DEG,
+        ObjectClass::Parcel => return false,
+    };
+    a.visible_fraction >= EXPOSED_VISIBLE_FRACTION && tilt_deg(a, up_camera) <= limit
+}
 
 /// Mean and sample standard deviation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -73,6 +119,12 @@ pub struct ClassReport {
     pub max_position_error_mm: f64,
     /// Largest rotation error, degrees.
     pub max_rotation_error_deg: f64,
+    /// Runs in which the ground truth shows an exposed object of the class ([`exposed`]).
+    pub runs_with_exposed_object: usize,
+    /// Of those, runs with a valid grasp.
+    pub valid_where_exposed: usize,
+    /// `valid_where_exposed / runs_with_exposed_object`, %.
+    pub valid_grasps_where_exposed_pct: f64,
 }
 
 /// The whole validation result.
@@ -158,6 +210,8 @@ pub fn run(
     let mut runs = [0usize; 2];
     let mut valid = [0usize; 2];
     let mut correct = [0usize; 2];
+    let mut exposed_runs = [0usize; 2];
+    let mut valid_exposed = [0usize; 2];
     for i in 0..scenes {
         let preset = Preset::Mix {
             max_objects: PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
@@ -180,11 +234,17 @@ pub fn run(
                 continue;
             }
             runs[ci] += 1;
+            let is_exposed = view
+                .annotations
+                .iter()
+                .any(|a| a.class == *class && exposed(a, &up_camera));
+            exposed_runs[ci] += usize::from(is_exposed);
             let grasps = estimate(&frame, cfg, Some(*class), 1);
             let Some(g) = grasps.first().filter(|g| g.valid) else {
                 continue;
             };
             valid[ci] += 1;
+            valid_exposed[ci] += usize::from(is_exposed);
             let gp = g.camera_T_grasp.translation.vector;
             let nearest = view
                 .annotations
@@ -227,6 +287,10 @@ pub fn run(
         classified_correctly: correct[ci],
         max_position_error_mm: pos[ci].iter().cloned().fold(0.0, f64::max),
         max_rotation_error_deg: rot[ci].iter().cloned().fold(0.0, f64::max),
+        runs_with_exposed_object: exposed_runs[ci],
+        valid_where_exposed: valid_exposed[ci],
+        valid_grasps_where_exposed_pct: 100.0 * valid_exposed[ci] as f64
+            / exposed_runs[ci].max(1) as f64,
     };
     ValidationReport {
         bottle: report(0),
@@ -278,6 +342,15 @@ pub fn format_table(r: &ValidationReport) -> String {
             seed.4,
             seed.5,
             seed.6
+        ));
+    }
+    for (name, c) in [("bottle", &r.bottle), ("can", &r.can)] {
+        s.push_str(&format!(
+            "{name} runs with an exposed {name}: {} of {}; valid grasps there {} ({:.2} %)\n",
+            c.runs_with_exposed_object,
+            c.runs,
+            c.valid_where_exposed,
+            c.valid_grasps_where_exposed_pct
         ));
     }
     s
@@ -346,7 +419,41 @@ mod tests {
             assert_eq!(c.classified_correctly, c.valid, "{c:?}");
             // Below the ≥ 99.9 % target (see BENCHMARKS.md), but a regression floor.
             assert!(c.valid_grasps_pct >= 80.0, "{c:?}");
+            assert!(c.runs_with_exposed_object <= c.runs, "{c:?}");
+            assert!(c.valid_where_exposed <= c.valid.min(c.runs_with_exposed_object));
+            assert!(c.runs_with_exposed_object >= c.runs / 2, "{c:?}");
         }
+        let table = format_table(&r);
+        assert!(table.contains("runs with an exposed can"), "{table}");
+    }
+
+    /// A flat, fully visible can is exposed; a covered one, one on its
+    /// edge and a standing bottle are not.
+    #[test]
+    fn exposed_objects_are_visible_and_lie_within_the_approach_limits() {
+        let up = Vector3::new(0.0, 0.0, -1.0);
+        let ann = |class, rot: UnitQuaternion<f64>, visible_fraction| Annotation {
+            object_index: 0,
+            class,
+            camera_T_object: Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), rot),
+            px_count_all: 100,
+            px_count_visib: (100.0 * visible_fraction) as u32,
+            px_count_valid: (100.0 * visible_fraction) as u32,
+            visible_fraction,
+            bbox_obj: [0, 0, 10, 10],
+            bbox_visib: [0, 0, 10, 10],
+        };
+        let about_x =
+            |deg: f64| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), deg.to_radians());
+        assert!(exposed(&ann(ObjectClass::Can, about_x(0.0), 1.0), &up));
+        assert!(exposed(&ann(ObjectClass::Can, about_x(55.0), 0.97), &up));
+        assert!(!exposed(&ann(ObjectClass::Can, about_x(0.0), 0.9), &up));
+        assert!(!exposed(&ann(ObjectClass::Can, about_x(90.0), 1.0), &up));
+        // A bottle's axis is its y: lying (y horizontal) exposed, standing not.
+        assert!(exposed(&ann(ObjectClass::Bottle, about_x(0.0), 1.0), &up));
+        assert!(!exposed(&ann(ObjectClass::Bottle, about_x(90.0), 1.0), &up));
+        assert!((tilt_deg(&ann(ObjectClass::Bottle, about_x(20.0), 1.0), &up) - 20.0).abs() < 1e-9);
+        assert!(!exposed(&ann(ObjectClass::Parcel, about_x(0.0), 1.0), &up));
     }
 
     #[test]
