@@ -67,7 +67,8 @@ const PUSH_APPROACH_M: f64 = 0.05;
 /// that must have moved by more than [`RETRY_CHANGE_M`] before the robot
 /// tries the spot again.
 pub const RETRY_CHANGED_FRACTION: f64 = 0.2;
-/// Depth change that counts as "moved", metres.
+/// Depth change that counts as "moved", metres (at least 4 σ of the
+/// sensor's depth noise there).
 pub const RETRY_CHANGE_M: f32 = 0.005;
 
 /// A grasp that failed, as the robot remembers it.
@@ -80,17 +81,20 @@ struct FailedGrasp {
 
 /// Share of the pixels within [`RETRY_CHANGE_RADIUS_M`] of `camera_p` (camera frame)
 /// whose depth differs between `now` and `then` by more than
-/// [`RETRY_CHANGE_M`] (a pixel valid in one image only counts as changed);
+/// [`RETRY_CHANGE_M`] or 4 σ of the depth noise (σ = `sigma_at_1m_m` · z²),
+/// whichever is larger (a pixel valid in one image only counts as changed);
 /// 1 when the point is outside the view.
 fn changed_fraction(
     now: &crate::depth::DepthImage,
     then: &[f32],
     k: &crate::camera::Intrinsics,
     camera_p: &Point3<f64>,
+    sigma_at_1m_m: f64,
 ) -> f64 {
     let Some((c0, r0)) = k.pixel_of(camera_p) else {
         return 1.0;
     };
+    let step_m = RETRY_CHANGE_M.max((4.0 * sigma_at_1m_m * camera_p.z * camera_p.z) as f32);
     let rp = (RETRY_CHANGE_RADIUS_M * k.fx / camera_p.z.max(0.1)).ceil() as i64;
     let (w, h) = (i64::from(now.width), i64::from(now.height));
     let (mut all, mut moved) = (0usize, 0usize);
@@ -103,7 +107,7 @@ fn changed_fraction(
             let i = (r * w + c) as usize;
             let (a, b) = (now.data_m[i], then[i]);
             all += 1;
-            if (a > 0.0) != (b > 0.0) || (a - b).abs() > RETRY_CHANGE_M {
+            if (a > 0.0) != (b > 0.0) || (a - b).abs() > step_m {
                 moved += 1;
             }
         }
@@ -376,8 +380,13 @@ pub fn run(
                         true
                     }
                     Some(then) => {
-                        changed_fraction(&depth, then, &k, &(camera_T_world * f.world_p))
-                            < RETRY_CHANGED_FRACTION
+                        changed_fraction(
+                            &depth,
+                            then,
+                            &k,
+                            &(camera_T_world * f.world_p),
+                            cfg.sigma_at_1m_m,
+                        ) < RETRY_CHANGED_FRACTION
                     }
                 });
                 let grasps = parcel_grasps(&depth, &table, &k, &up_camera, cfg, GRASP_CANDIDATES)
@@ -637,7 +646,7 @@ mod tests {
         };
         let centre = Point3::new(0.0, 0.0, 1.2);
         assert_eq!(
-            changed_fraction(&image(then.clone()), &then, &k, &centre),
+            changed_fraction(&image(then.clone()), &then, &k, &centre, 0.0),
             0.0
         );
         // Ten noisy pixels 6 mm off.
@@ -646,7 +655,7 @@ mod tests {
         for i in 0..10 {
             noisy[((r0 + i % 3) * k.width + c0 + i) as usize] += 0.006;
         }
-        let f = changed_fraction(&image(noisy), &then, &k, &centre);
+        let f = changed_fraction(&image(noisy), &then, &k, &centre, 0.0);
         assert!(f > 0.0 && f < RETRY_CHANGED_FRACTION, "{f}");
         // A 40 mm parcel over the spot lifted away: the depth there grows.
         let mut lifted = then.clone();
@@ -659,14 +668,25 @@ mod tests {
                 }
             }
         }
-        let f = changed_fraction(&image(lifted), &then, &k, &centre);
+        let f = changed_fraction(&image(lifted), &then, &k, &centre, 0.0);
         assert!(f >= RETRY_CHANGED_FRACTION, "{f}");
         // Missing depth where there was some counts as a change too.
-        let f = changed_fraction(&image(vec![0.0; then.len()]), &then, &k, &centre);
+        let f = changed_fraction(&image(vec![0.0; then.len()]), &then, &k, &centre, 0.0);
         assert_eq!(f, 1.0);
+        // An 8 mm shift everywhere: a change for a Zivid-class sensor, noise
+        // for one whose σ is 2 mm at 1 m (4 σ = 11.5 mm at 1.2 m).
+        let shifted: Vec<f32> = then.iter().map(|z| z + 0.008).collect();
+        assert_eq!(
+            changed_fraction(&image(shifted.clone()), &then, &k, &centre, 60e-6),
+            1.0
+        );
+        assert_eq!(
+            changed_fraction(&image(shifted), &then, &k, &centre, 0.002),
+            0.0
+        );
         let outside = Point3::new(2.0, 0.0, 1.2);
         assert_eq!(
-            changed_fraction(&image(then.clone()), &then, &k, &outside),
+            changed_fraction(&image(then.clone()), &then, &k, &outside, 0.0),
             1.0
         );
     }
