@@ -114,19 +114,9 @@ pub fn run(
             .evaluation
             .validation
             .ok_or_else(|| PolicyError::Training(format!("fold {fold} has no validation set")))?;
-        let names = {
-            let (_, v) = crate::policy::train::split_demos(
-                demos.len(),
-                cfg.validation_demos,
-                cfg.seed,
-                fold,
-            )
-            .expect("the fold fits");
-            v.iter().map(|&i| demos[i].name.clone()).collect()
-        };
         let r = FoldResult {
             fold,
-            validation_demos: names,
+            validation_demos: policy.file.training.validation_demos.clone(),
             validation,
             train: row.evaluation.train,
             train_seconds: row.train_seconds,

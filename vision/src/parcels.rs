@@ -243,13 +243,7 @@ pub fn judge_pick(
     let (_, shape, world_T_object) = &objects[idx];
     let object_T_world = world_T_object.inverse();
     let d = object_T_world.rotation * world_approach;
-    let helper = if d.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u = d.cross(&helper).normalize();
-    let v = d.cross(&u);
+    let (u, v) = crate::grasp::fit::orthonormal_pair(&d);
     let p = object_T_world.transform_point(world_p);
     let standoff = 0.05;
     let centre = shape
@@ -324,16 +318,7 @@ pub fn run(
             let items = draw_objects(&Preset::Parcels { count: n }, &mut rng);
             let (mut pile, _, _) = drop_pile(tray, &items, &mut rng);
             // Calibration: the empty table (the tray's rim included).
-            let empty = render(&k, &world_T_camera, tray, &[]);
-            let mut table = empty.depth_m.clone();
-            sensor
-                .noise
-                .apply(&mut table, &empty.cos_incidence, &mut rng);
-            let table = crate::depth::DepthImage {
-                width: k.width,
-                height: k.height,
-                data_m: table,
-            };
+            let table = sensor.observe(&render(&k, &world_T_camera, tray, &[]), &mut rng);
             let mut remaining: Vec<usize> = (0..items.len()).collect();
             let in_camera_view = |pile: &crate::scene::physics::PhysicsPile, i: usize| {
                 let c = camera_T_world
@@ -364,13 +349,7 @@ pub fn run(
                     })
                     .collect();
                 let r = render(&k, &world_T_camera, tray, &robjs);
-                let mut data = r.depth_m.clone();
-                sensor.noise.apply(&mut data, &r.cos_incidence, &mut rng);
-                let depth = crate::depth::DepthImage {
-                    width: k.width,
-                    height: k.height,
-                    data_m: data,
-                };
+                let depth = sensor.observe(&r, &mut rng);
                 // What the camera saw after a failed grasp; once the scene
                 // around it has changed (a parcel taken off or pushed away),
                 // the spot is worth trying again.
@@ -428,29 +407,11 @@ pub fn run(
                 });
                 if let Some(g) = chosen {
                     attempts += 1;
-                    let judge = render(&judge_k, &judge_T, tray, &robjs);
-                    let mut visib = vec![0u32; objects.len()];
-                    for id in &judge.instance {
-                        if *id > 0 {
-                            visib[*id as usize - 1] += 1;
-                        }
-                    }
-                    let vis: Vec<f64> = visib
-                        .iter()
-                        .zip(&judge.full_masks)
-                        .map(|(v, m)| {
-                            if m.is_empty() {
-                                0.0
-                            } else {
-                                f64::from(*v) / m.len() as f64
-                            }
-                        })
-                        .collect();
+                    let vis = render(&judge_k, &judge_T, tray, &robjs).visible_fractions();
                     let col = (g.pixel[0] as u32).min(k.width - 1);
                     let row = (g.pixel[1] as u32).min(k.height - 1);
                     let id = r.instance[(row * k.width + col) as usize];
-                    let world_p =
-                        world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+                    let world_p = world_of(g);
                     let world_z =
                         world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
                     match judge_pick(&objects, id, &vis, &world_p, &world_z, cfg.cup_radius_m) {
@@ -744,10 +705,7 @@ mod tests {
         let up = world_T_camera.inverse().rotation * Vector3::z();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut image = |objects: &[RenderObject<'_>]| {
-            let r = render(&k, &world_T_camera, Some(&TRAY), objects);
-            let mut d = r.depth_m.clone();
-            sensor.noise.apply(&mut d, &r.cos_incidence, &mut rng);
-            crate::depth::DepthImage::from_vec(k.width, k.height, d).unwrap()
+            sensor.observe(&render(&k, &world_T_camera, Some(&TRAY), objects), &mut rng)
         };
         let table = image(&[]);
         let empty = image(&[]);

@@ -600,7 +600,6 @@ pub(crate) mod tests {
 
     /// Synthetic throws: the hand moves along x at a speed set by the target,
     /// releases at a fixed step. Simple enough for a tiny net in a few epochs.
-    /// Throws whose speed grows with the target, for training tests.
     pub(crate) fn synthetic(n: usize) -> Vec<Demonstration> {
         (0..n)
             .map(|k| {

@@ -83,7 +83,9 @@ pub struct CylinderFit {
     pub inlier_fraction: f64,
 }
 
-fn orthonormal_pair(a: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+/// Two unit vectors (u, a × u) completing unit vector `a` to a right-handed
+/// orthonormal basis; u = a × x (a × y when `a` is close to x), normalised.
+pub(crate) fn orthonormal_pair(a: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let helper = if a.x.abs() < 0.9 {
         Vector3::x()
     } else {

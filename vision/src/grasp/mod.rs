@@ -643,16 +643,7 @@ fn try_can(
         n = -n;
     }
     // In-plane principal axes of the face.
-    let (u0, _) = {
-        let helper = if n.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let u = n.cross(&helper).normalize();
-        (u, n.cross(&u))
-    };
-    let v0 = n.cross(&u0);
+    let (u0, v0) = fit::orthonormal_pair(&n);
     let c = plane.centroid;
     let xy: Vec<Vector2<f64>> = inliers
         .iter()

@@ -252,13 +252,8 @@ pub fn parcel_grasps(
                 (edge_m / cfg.cup_radius_m).min(3.0) - rms / 0.0005 - tilt / cfg.max_tilt_rad;
             if best.as_ref().is_none_or(|b| score > b.0) {
                 let zax = -n;
-                let helper = if zax.x.abs() < 0.9 {
-                    Vector3::x()
-                } else {
-                    Vector3::y()
-                };
-                let yax = zax.cross(&helper).normalize();
-                let xax = yax.cross(&zax);
+                let (yax, zy) = fit::orthonormal_pair(&zax);
+                let xax = -zy;
                 let q = Point3::from(k.deproject_pixel(c, r, z).coords);
                 // On the fitted plane, under the pixel.
                 let q = q - n * (q - c0).dot(&n);
@@ -412,13 +407,7 @@ pub fn topple_push(
 ) -> Result<Option<TopplePush>, VisionError> {
     let Prepared { seg, .. } = prepare(depth, table, k, cfg)?;
     let up = up_camera.normalize();
-    let helper = if up.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let e1 = up.cross(&helper).normalize();
-    let e2 = up.cross(&e1);
+    let (e1, e2) = fit::orthonormal_pair(&up);
     let (w, h) = (depth.width, depth.height);
     let height_at = |i: usize| -> Option<f64> {
         let (z, t) = (depth.data_m[i], table.data_m[i]);

@@ -98,6 +98,18 @@ pub struct Sensor {
 }
 
 impl Sensor {
+    /// What this sensor measures of `rendering`: its noise-free depth with
+    /// the noise model applied (holes where it drops pixels).
+    pub fn observe(&self, rendering: &Rendering, rng: &mut impl Rng) -> DepthImage {
+        let mut data_m = rendering.depth_m.clone();
+        self.noise.apply(&mut data_m, &rendering.cos_incidence, rng);
+        DepthImage {
+            width: rendering.width,
+            height: rendering.height,
+            data_m,
+        }
+    }
+
     /// Zivid One M class: 1920×1200, 42.6° horizontal FOV, structured-light noise.
     pub fn zivid() -> Self {
         Self {
@@ -424,13 +436,7 @@ pub fn render_view(
         })
         .collect();
     let rendering = render(k, world_T_camera, bin, &robjs);
-    let mut data = rendering.depth_m.clone();
-    sensor.noise.apply(&mut data, &rendering.cos_incidence, rng);
-    let depth = DepthImage {
-        width: k.width,
-        height: k.height,
-        data_m: data,
-    };
+    let depth = sensor.observe(&rendering, rng);
     let mut visib = vec![0u32; objects.len()];
     let mut valid = vec![0u32; objects.len()];
     for (i, id) in rendering.instance.iter().enumerate() {

@@ -37,6 +37,28 @@ pub struct Rendering {
 }
 
 impl Rendering {
+    /// Per object: the share of the pixels it would cover without occlusion
+    /// where it is visible (0 for an object out of view).
+    pub fn visible_fractions(&self) -> Vec<f64> {
+        let mut visible = vec![0u32; self.full_masks.len()];
+        for id in &self.instance {
+            if *id > 0 {
+                visible[*id as usize - 1] += 1;
+            }
+        }
+        visible
+            .iter()
+            .zip(&self.full_masks)
+            .map(|(v, m)| {
+                if m.is_empty() {
+                    0.0
+                } else {
+                    f64::from(*v) / m.len() as f64
+                }
+            })
+            .collect()
+    }
+
     /// Pixels where object `index` is visible (BOP `mask_visib/`).
     pub fn visible_pixels(&self, index: usize) -> impl Iterator<Item = u32> + '_ {
         let id = index as u16 + 1;
