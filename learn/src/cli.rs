@@ -538,6 +538,8 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
 fn crossval(a: CrossvalArgs) -> Result<()> {
     let ds = Dataset::read(&a.train.dataset)?;
     let cfg = a.train.config();
+    // Refused folds leave no output directory behind.
+    crate::crossval::folds_to_run(ds.demos.len(), cfg.validation_demos, a.folds)?;
     std::fs::create_dir_all(&a.train.output)
         .with_context(|| format!("creating {}", a.train.output.display()))?;
     let fmt = |m: Option<f64>| m.map_or("inf".to_string(), |v| format!("{v:.4}"));

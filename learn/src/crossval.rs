@@ -85,6 +85,23 @@ pub fn fold_count(n: usize, validation: usize) -> usize {
     }
 }
 
+/// How many folds a run of `folds` (all when `None`) trains on `n`
+/// demonstrations with `validation` held out each, or why it cannot.
+pub fn folds_to_run(
+    n: usize,
+    validation: usize,
+    folds: Option<usize>,
+) -> Result<usize, PolicyError> {
+    let available = fold_count(n, validation);
+    let k = folds.unwrap_or(available);
+    if k == 0 || k > available {
+        return Err(PolicyError::Training(format!(
+            "{k} folds of {validation} held-out demonstrations do not fit in {n} demonstrations (at most {available})"
+        )));
+    }
+    Ok(k)
+}
+
 /// Trains and evaluates `folds` folds (all of them when `None`) of `base`;
 /// `on_fold` sees each result and its policy as they come (to print or
 /// save them; an error stops the run).
@@ -94,15 +111,7 @@ pub fn run(
     folds: Option<usize>,
     on_fold: &mut dyn FnMut(&FoldResult, &Policy) -> Result<(), PolicyError>,
 ) -> Result<CrossValidation, PolicyError> {
-    let available = fold_count(demos.len(), base.validation_demos);
-    let k = folds.unwrap_or(available);
-    if k == 0 || k > available {
-        return Err(PolicyError::Training(format!(
-            "{k} folds of {} held-out demonstrations do not fit in {} demonstrations (at most {available})",
-            base.validation_demos,
-            demos.len()
-        )));
-    }
+    let k = folds_to_run(demos.len(), base.validation_demos, folds)?;
     let mut out = Vec::with_capacity(k);
     for fold in 0..k {
         let cfg = TrainConfig {
@@ -176,6 +185,21 @@ mod tests {
             run(&d, &base, Some(4), &mut |_, _| Ok(())),
             Err(PolicyError::Training(_))
         ));
+    }
+
+    #[test]
+    fn folds_that_do_not_fit_are_refused_before_any_training() {
+        assert_eq!(folds_to_run(50, 5, None).unwrap(), 10);
+        assert_eq!(folds_to_run(50, 5, Some(3)).unwrap(), 3);
+        for (n, v, f) in [
+            (50, 5, Some(11)),
+            (50, 5, Some(0)),
+            (5, 5, None),
+            (50, 0, None),
+        ] {
+            let e = folds_to_run(n, v, f).unwrap_err();
+            assert!(e.to_string().contains("do not fit"), "{e}");
+        }
     }
 
     #[test]

@@ -656,6 +656,20 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_fold_that_does_not_fit_is_a_training_error() {
+        let d = synthetic(6);
+        let cfg = TrainConfig {
+            validation_demos: 2,
+            fold: 3,
+            ..TrainConfig::defaults(Architecture::Gru)
+        };
+        match train(&d, &cfg, &mut |_| {}) {
+            Err(PolicyError::Training(m)) => assert!(m.contains("fold 3"), "{m}"),
+            other => panic!("{:?}", other.map(|_| ())),
+        }
+    }
+
+    #[test]
     fn a_mirrored_demonstration_reflects_positions_target_and_orientation() {
         let d = &synthetic(1)[0];
         let m = mirrored(d);
