@@ -169,7 +169,9 @@ impl<const N: usize> ClockEstimator<N> {
         let y_mean = sy / n as f64;
         let max = self.config.max_drift_ppm.abs() * 1e-6;
         let slope = if sxx > 1.0 {
-            (sxy / sxx).clamp(-max, max)
+            // max/min, not clamp: a NaN bound leaves the slope unclamped
+            // instead of panicking.
+            (sxy / sxx).max(-max).min(max)
         } else {
             0.0
         };

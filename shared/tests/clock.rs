@@ -120,3 +120,26 @@ fn one_exceptionally_fast_exchange_never_takes_the_fit_away() {
     assert!(before.samples_used >= 4);
     assert!(fit.drift_ppm.abs() <= 500.0);
 }
+
+#[test]
+fn a_nan_drift_bound_neither_panics_nor_clamps() {
+    // A 1000 ppm drift: clamped to ±500 ppm by default, untouched (and no
+    // panic) with a NaN bound.
+    let fit_with = |max_drift_ppm: f64| {
+        let mut est = ClockEstimator::<CLOCK_WINDOW>::new(ClockConfig {
+            max_drift_ppm,
+            ..ClockConfig::default()
+        });
+        for k in 0..20u64 {
+            let t = 1_000_000 + k * 100_000;
+            est.add(ClockSample {
+                host_send_us: t,
+                controller_us: t + t / 1_000 + 100,
+                host_recv_us: t + 200,
+            });
+        }
+        est.fit().expect("a fit")
+    };
+    assert!((fit_with(500.0).drift_ppm - 500.0).abs() < 1e-6);
+    assert!((fit_with(f64::NAN).drift_ppm - 1_000.0).abs() < 1.0);
+}
