@@ -591,7 +591,7 @@ fn monotone_chain(mut p: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
 
 /// Direction (angle, radians) of the minimum-area rectangle around 2-D points:
 /// one of its sides is collinear with an edge of the convex hull.
-fn min_area_rect_angle(points: &[Vector2<f64>]) -> Option<f64> {
+pub(crate) fn min_area_rect_angle(points: &[Vector2<f64>]) -> Option<f64> {
     let hull = convex_hull(points);
     if hull.len() < 3 {
         return None;

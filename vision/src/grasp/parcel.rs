@@ -11,7 +11,7 @@ use crate::error::VisionError;
 use crate::scene::objects::ObjectClass;
 use image::{GrayImage, Luma};
 use imageproc::distance_transform::euclidean_squared_distance_transform;
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of parcel mode.
@@ -49,6 +49,12 @@ pub const MAX_COVERED_FRACTION: f64 = 0.08;
 pub const COVER_STEP_M: f32 = 0.005;
 /// How far outside the border to look for something higher, pixels.
 pub const COVER_LOOK_PX: i64 = 12;
+/// Largest share of a region's border that may be covered inside its
+/// face's rectangle (see [`covered_inside_fraction`]).
+pub const MAX_COVERED_INSIDE_FRACTION: f64 = 0.02;
+/// How far inside the face's minimum-area rectangle a covered border pixel
+/// must lie to count as cutting the face, metres.
+pub const COVER_INSIDE_MARGIN_M: f64 = 0.005;
 
 /// Share of the region's border pixels with a pixel up to [`COVER_LOOK_PX`]
 /// further out that is closer to the camera by more than [`COVER_STEP_M`]:
@@ -63,8 +69,26 @@ pub fn covered_fraction(
     id: u32,
     pixels: &[u32],
 ) -> f64 {
+    let (border, covered) = covered_border(depth, table, labels, id, pixels);
+    if border == 0 {
+        0.0
+    } else {
+        covered.len() as f64 / border as f64
+    }
+}
+
+/// The region's border pixel count and those of its border pixels that
+/// something higher lies beside (see [`covered_fraction`]).
+fn covered_border(
+    depth: &DepthImage,
+    table: &DepthImage,
+    labels: &[u32],
+    id: u32,
+    pixels: &[u32],
+) -> (usize, Vec<u32>) {
     let (w, h) = (depth.width as i64, depth.height as i64);
-    let (mut border, mut covered) = (0usize, 0usize);
+    let mut border = 0usize;
+    let mut covered = Vec::new();
     for &p in pixels {
         let (c, r) = (i64::from(p) % w, i64::from(p) / w);
         let z = depth.data_m[p as usize];
@@ -87,16 +111,71 @@ pub fn covered_fraction(
                     && depth.data_m[q] < table.data_m[q] - COVER_STEP_M
             });
             if hit {
-                covered += 1;
+                covered.push(p);
             }
             break;
         }
     }
-    if border == 0 {
-        0.0
-    } else {
-        covered as f64 / border as f64
+    (border, covered)
+}
+
+/// Share of a region's border pixels that are covered (see
+/// [`covered_fraction`]) and lie more than [`COVER_INSIDE_MARGIN_M`] inside
+/// the minimum-area rectangle around the region in its own plane.
+///
+/// A taller parcel standing beside this one rises along an edge of its top
+/// face: those border pixels lie on the rectangle's sides. A parcel lying
+/// over a corner of it cuts the corner off the visible face: its border
+/// runs across the rectangle, inside it. The first is harmless up to
+/// [`MAX_COVERED_FRACTION`] of the border; of the second, more than
+/// [`MAX_COVERED_INSIDE_FRACTION`] means the face is not the top of the
+/// pile there.
+pub fn covered_inside_fraction(
+    depth: &DepthImage,
+    table: &DepthImage,
+    k: &Intrinsics,
+    labels: &[u32],
+    id: u32,
+    pixels: &[u32],
+) -> f64 {
+    let (border, covered) = covered_border(depth, table, labels, id, pixels);
+    if border == 0 || covered.is_empty() {
+        return 0.0;
     }
+    let w = depth.width;
+    let point = |i: u32| k.deproject_pixel(i % w, i / w, f64::from(depth.data_m[i as usize]));
+    let pts: Vec<Point3<f64>> = pixels.iter().map(|&p| point(p)).collect();
+    let Some((c0, _, vecs)) = fit::pca(&pts) else {
+        return 0.0;
+    };
+    // Coordinates in the face plane, along the rectangle's sides.
+    let in_plane = |p: &Point3<f64>| {
+        let d = p - c0;
+        Vector2::new(d.dot(&vecs[1]), d.dot(&vecs[2]))
+    };
+    let flat: Vec<Vector2<f64>> = pts.iter().map(in_plane).collect();
+    let Some(angle) = super::min_area_rect_angle(&flat) else {
+        return 0.0;
+    };
+    let rot = nalgebra::Rotation2::new(-angle);
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for q in &flat {
+        let q = rot * q;
+        lo = lo.inf(&q);
+        hi = hi.sup(&q);
+    }
+    let inside = covered
+        .iter()
+        .filter(|&&p| {
+            let q = rot * in_plane(&point(p));
+            let to_side = (q - lo).min().min((hi - q).min());
+            to_side > COVER_INSIDE_MARGIN_M
+        })
+        .count();
+    inside as f64 / border as f64
 }
 
 /// What both parcel-mode planners derive from the depth and table images.
@@ -189,6 +268,11 @@ pub fn parcel_grasps(
         if cov > MAX_COVERED_FRACTION {
             continue;
         }
+        if covered_inside_fraction(depth, table, k, &seg.labels, si as u32, &s.pixels)
+            > MAX_COVERED_INSIDE_FRACTION
+        {
+            continue;
+        }
         // Distance of every region pixel to the nearest pixel outside the region.
         let (bx0, by0, bx1, by1) = s.bbox;
         let (bw, bh) = (bx1 - bx0 + 3, by1 - by0 + 3);
@@ -196,6 +280,18 @@ pub fn parcel_grasps(
         for &p in &s.pixels {
             let (c, r) = (p % w, p / w);
             outside.put_pixel(c - bx0 + 1, r - by0 + 1, Luma([0]));
+        }
+        // Pixels the region encloses that lie on its plane (or have no
+        // depth) are holes the segmentation left around sensor dropouts,
+        // not edges of the face.
+        if let Some((c0, _, vecs)) =
+            fit::pca(&s.pixels.iter().map(|&p| point(p)).collect::<Vec<_>>())
+        {
+            let on_face = |i: usize| {
+                depth.data_m[i] <= 0.0
+                    || (point(i as u32) - c0).dot(&vecs[0]).abs() < ENCLOSED_ON_FACE_M + 3.0 * sigma
+            };
+            fill_enclosed(&mut outside, bx0, by0, w, on_face);
         }
         let dist2 = euclidean_squared_distance_transform(&outside);
         let stride = ((cup_px / 3.0) as u32).max(1);
@@ -296,6 +392,65 @@ pub fn parcel_grasps(
     out.sort_by_key(|g| std::cmp::Reverse(g.valid));
     out.truncate(max_grasps.max(1));
     Ok(out)
+}
+
+/// Largest distance from a region's plane of an enclosed pixel that
+/// counts as part of the face, metres.
+const ENCLOSED_ON_FACE_M: f64 = 0.002;
+
+/// Marks as inside the pixels of `outside` (255: not in the region, 0: in
+/// it; the region's bounding box with a 1-pixel frame, its first inner pixel
+/// at image pixel `(x0, y0)` of an image `width` wide) that the region
+/// encloses and for which `on_face` (given the image pixel index) holds.
+fn fill_enclosed(
+    outside: &mut GrayImage,
+    x0: u32,
+    y0: u32,
+    width: u32,
+    on_face: impl Fn(usize) -> bool,
+) {
+    let (bw, bh) = outside.dimensions();
+    let mut reached = vec![false; (bw * bh) as usize];
+    let mut stack: Vec<(u32, u32)> = Vec::new();
+    for x in 0..bw {
+        stack.push((x, 0));
+        stack.push((x, bh - 1));
+    }
+    for y in 0..bh {
+        stack.push((0, y));
+        stack.push((bw - 1, y));
+    }
+    while let Some((x, y)) = stack.pop() {
+        let i = (y * bw + x) as usize;
+        if reached[i] || outside.get_pixel(x, y)[0] == 0 {
+            continue;
+        }
+        reached[i] = true;
+        if x > 0 {
+            stack.push((x - 1, y));
+        }
+        if y > 0 {
+            stack.push((x, y - 1));
+        }
+        if x + 1 < bw {
+            stack.push((x + 1, y));
+        }
+        if y + 1 < bh {
+            stack.push((x, y + 1));
+        }
+    }
+    // Inner pixels only: the frame is reached from itself.
+    for y in 1..bh.saturating_sub(1) {
+        for x in 1..bw.saturating_sub(1) {
+            let i = (y * bw + x) as usize;
+            if !reached[i]
+                && outside.get_pixel(x, y)[0] != 0
+                && on_face(((y0 + y - 1) * width + x0 + x - 1) as usize)
+            {
+                outside.put_pixel(x, y, Luma([0]));
+            }
+        }
+    }
 }
 
 /// Height band under a segment's highest point that counts as its top face, metres.
@@ -877,5 +1032,145 @@ mod tests {
         assert!(topple_push(&table, &table, &k, &up, &cfg, 0.01, &[])
             .unwrap()
             .is_none());
+    }
+
+    /// The segment under the world point `p`, and the segmentation.
+    fn segment_at(
+        k: &Intrinsics,
+        world_T_camera: &Isometry3<f64>,
+        depth: &DepthImage,
+        table: &DepthImage,
+        p: Point3<f64>,
+    ) -> (segment::Segmentation, u32) {
+        let Prepared { seg, .. } = prepare(depth, table, k, &ParcelConfig::default()).unwrap();
+        let (c, r) = k.pixel_of(&(world_T_camera.inverse() * p)).unwrap();
+        let id = seg.labels[(r * k.width + c) as usize];
+        assert_ne!(id, segment::NO_SEGMENT);
+        (seg, id)
+    }
+
+    /// Whether one of `grasps` lies on the box of half extents `h` at `world_T_box`.
+    fn grasped_on(
+        grasps: &[Grasp],
+        world_T_camera: &Isometry3<f64>,
+        h: [f64; 3],
+        world_T_box: &Isometry3<f64>,
+    ) -> bool {
+        grasps.iter().filter(|g| g.valid).any(|g| {
+            let p = world_T_box.inverse()
+                * (world_T_camera * Point3::from(g.camera_T_grasp.translation.vector));
+            (0..3).all(|i| p[i].abs() <= h[i] + 0.001)
+        })
+    }
+
+    #[test]
+    fn a_parcel_lying_over_a_corner_covers_the_face_a_taller_one_beside_it_does_not() {
+        let h = [0.10, 0.07, 0.02];
+        let under = Isometry3::translation(0.0, 0.0, h[2]);
+        let cfg = ParcelConfig::default();
+        // A small parcel lying over the corner at (+x, +y), turned 45° so
+        // that its edge runs diagonally across the face.
+        let corner_h = [0.03, 0.03, 0.015];
+        let corner = Isometry3::from_parts(
+            Translation3::new(0.10, 0.07, 2.0 * h[2] + corner_h[2]),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 45f64.to_radians()),
+        );
+        // A taller parcel standing on the table beside the +y side.
+        let beside_h = [0.02, 0.03, 0.05];
+        let beside = Isometry3::translation(0.0, h[1] + beside_h[1] + 0.001, beside_h[2]);
+        for (other_h, other, covers) in [(corner_h, corner, true), (beside_h, beside, false)] {
+            let (k, world_T_camera, depth, table) = frame(&[(h, under), (other_h, other)]);
+            let (seg, id) = segment_at(
+                &k,
+                &world_T_camera,
+                &depth,
+                &table,
+                Point3::new(-0.05, -0.03, 0.04),
+            );
+            let pixels = &seg.segments[id as usize].pixels;
+            // The border test alone lets both through ...
+            let border = covered_fraction(&depth, &table, &seg.labels, id, pixels);
+            assert!(
+                border > 0.0 && border <= MAX_COVERED_FRACTION,
+                "{covers} {border}"
+            );
+            // ... the corner cut off the face's rectangle tells them apart.
+            let inside = covered_inside_fraction(&depth, &table, &k, &seg.labels, id, pixels);
+            assert_eq!(
+                inside > MAX_COVERED_INSIDE_FRACTION,
+                covers,
+                "{border} {inside}"
+            );
+            let up = world_T_camera.inverse().rotation * Vector3::z();
+            let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap();
+            assert_eq!(grasped_on(&grasps, &world_T_camera, h, &under), !covers);
+        }
+    }
+
+    #[test]
+    fn dropouts_inside_a_small_face_do_not_hide_its_suction_point() {
+        // 64 mm square: about 2.5 cup radii across at 1.25 m.
+        let h = [0.032, 0.032, 0.02];
+        let parcel = Isometry3::translation(0.0, 0.0, h[2]);
+        let (k, world_T_camera, mut depth, table) = frame(&[(h, parcel)]);
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let cfg = ParcelConfig::default();
+        let camera_T_world = world_T_camera.inverse();
+        let (c, r) = k
+            .pixel_of(&(camera_T_world * Point3::new(0.0, 0.0, 2.0 * h[2])))
+            .unwrap();
+        // Single-pixel dropouts in a column through the face's centre, as a
+        // structured-light sensor leaves them.
+        for dr in [-18i64, -6, 6, 18] {
+            let i = ((i64::from(r) + dr) * i64::from(k.width) + i64::from(c)) as usize;
+            depth.data_m[i] = 0.0;
+        }
+        let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 1).unwrap();
+        assert!(
+            grasped_on(&grasps, &world_T_camera, h, &parcel),
+            "{grasps:?}"
+        );
+    }
+
+    #[test]
+    fn the_cup_does_not_come_down_on_a_small_object_lying_on_a_face() {
+        let h = [0.032, 0.032, 0.02];
+        let parcel = Isometry3::translation(0.0, 0.0, h[2]);
+        let cfg = ParcelConfig::default();
+        // A 12 mm cube, too small to be a region of its own.
+        let bump_h = [0.006, 0.006, 0.006];
+        let bump = Isometry3::translation(0.0, 0.0, 2.0 * h[2] + bump_h[2]);
+        let (k, world_T_camera, depth, table) = frame(&[(h, parcel), (bump_h, bump)]);
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap();
+        for g in grasps.iter().filter(|g| g.valid) {
+            let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+            assert!(p.xy().coords.norm() >= cfg.cup_radius_m, "{p}");
+        }
+    }
+
+    #[test]
+    fn only_enclosed_pixels_on_the_face_are_filled() {
+        // A 7 × 6 region (0) in a frame of outside pixels (255) with three
+        // holes: two enclosed ones, one of which is not on the face, and a
+        // notch open to the frame.
+        let mut outside = GrayImage::from_pixel(9, 8, Luma([255u8]));
+        for y in 1..7 {
+            for x in 1..8 {
+                outside.put_pixel(x, y, Luma([0]));
+            }
+        }
+        let (on, off, notch) = ((3u32, 3u32), (5u32, 4u32), (7u32, 2u32));
+        for (x, y) in [on, off, notch] {
+            outside.put_pixel(x, y, Luma([255]));
+        }
+        // The box's first inner pixel is image pixel (10, 20) of a 100-wide image.
+        let image_index = |(x, y): (u32, u32)| ((20 + y - 1) * 100 + 10 + x - 1) as usize;
+        let off_face = image_index(off);
+        fill_enclosed(&mut outside, 10, 20, 100, |i| i != off_face);
+        assert_eq!(outside.get_pixel(on.0, on.1)[0], 0);
+        assert_eq!(outside.get_pixel(off.0, off.1)[0], 255);
+        assert_eq!(outside.get_pixel(notch.0, notch.1)[0], 255);
+        assert!((0..9).all(|x| outside.get_pixel(x, 0)[0] == 255));
     }
 }
