@@ -43,7 +43,34 @@ const FOOTPRINT_FLATNESS_M: f64 = 0.0015;
 const TOP_VISIBLE_FRACTION: f64 = 0.97;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
 const JUDGE_HEIGHT_M: f64 = 30.0;
+/// Size of the judge camera's pixels at the table, metres.
+const JUDGE_PIXEL_M: f64 = 0.002;
+/// How much more of the table than the overhead camera's view the judge
+/// camera sees (a parcel partly in the robot's view is wholly in the judge's).
+const JUDGE_VIEW_MARGIN: f64 = 1.3;
 
+/// The ground-truth judge's camera for an overhead camera `k` at
+/// [`CAMERA_HEIGHT_M`]: straight above the table at [`JUDGE_HEIGHT_M`],
+/// seeing [`JUDGE_VIEW_MARGIN`] times the overhead camera's view of the
+/// table in pixels of [`JUDGE_PIXEL_M`].
+pub fn judge_camera(
+    k: &crate::camera::Intrinsics,
+) -> (crate::camera::Intrinsics, nalgebra::Isometry3<f64>) {
+    let half_width_m = JUDGE_VIEW_MARGIN * CAMERA_HEIGHT_M * f64::from(k.width) / (2.0 * k.fx);
+    let half_height_m = JUDGE_VIEW_MARGIN * CAMERA_HEIGHT_M * f64::from(k.height) / (2.0 * k.fy);
+    let width = (2.0 * half_width_m / JUDGE_PIXEL_M).ceil() as u32;
+    let height = (2.0 * half_height_m / JUDGE_PIXEL_M).ceil() as u32;
+    let judge_k = crate::camera::Intrinsics::from_hfov(
+        width,
+        height,
+        2.0 * (half_width_m / JUDGE_HEIGHT_M).atan(),
+    );
+    let judge_T = look_at(&Point3::new(0.0, 0.0, JUDGE_HEIGHT_M), &Point3::origin());
+    (judge_k, judge_T)
+}
+
+/// Most drops of one pile while a parcel comes to rest out of the camera's view.
+pub const MAX_DROPS: usize = 10;
 /// Grasp candidates (valid ones, best first) asked of parcel mode each step.
 const GRASP_CANDIDATES: usize = 4;
 /// A grasp this close (horizontally) to one that failed, while the scene
@@ -139,8 +166,11 @@ pub struct ScenarioReport {
     pub additional_actions_pct: f64,
     /// Parcels picked at their first grasp attempt, % of all parcels.
     pub first_attempt_success_pct: f64,
-    /// Parcels whose centre lay outside the camera's view after the drop
-    /// (ground truth, for the report only).
+    /// Piles dropped again because a parcel's centre came to rest outside
+    /// the camera's view (ground truth): the robot is given a pile it can see.
+    pub redropped_piles: usize,
+    /// Parcels whose centre lay outside the camera's view after the last of
+    /// [`MAX_DROPS`] drops (ground truth, for the report only).
     pub dropped_out_of_view: usize,
     /// Parcels still on the table outside the camera's view when the runs ended.
     pub left_out_of_view: usize,
@@ -267,7 +297,9 @@ pub fn judge_pick(
 
 /// Runs `runs` clearing runs for each count in `scenarios`, on the open
 /// table or in `tray` (its rim a static collider, rendered in depth and in
-/// the table calibration).
+/// the table calibration). A pile with a parcel that came to rest outside
+/// the camera's view is dropped again (up to [`MAX_DROPS`] times; the report
+/// counts these piles).
 ///
 /// Each step the robot sees one depth image. With a valid suction point it
 /// makes a grasp attempt, which the ground truth judges ([`judge_pick`]); a
@@ -299,9 +331,7 @@ pub fn run(
     let up_camera = camera_T_world.rotation * Vector3::z();
     // Ground truth only: a camera so far above that it sees the table almost
     // orthographically, so a neighbour's side never hides a parcel's top.
-    let judge_T = look_at(&Point3::new(0.0, 0.0, JUDGE_HEIGHT_M), &Point3::origin());
-    let judge_k =
-        crate::camera::Intrinsics::from_hfov(500, 320, 2.0 * (0.55f64 / JUDGE_HEIGHT_M).atan());
+    let (judge_k, judge_T) = judge_camera(&k);
     let mut reports = Vec::new();
     let (mut all_attempts, mut all_pushes, mut all_parcels, mut all_picked) =
         (0usize, 0usize, 0usize, 0usize);
@@ -311,20 +341,32 @@ pub fn run(
         let (mut attempts_sum, mut pushes_sum, mut picked_sum) = (0usize, 0usize, 0usize);
         let (mut cleared, mut first_ok) = (0usize, 0usize);
         let (mut out_of_view, mut in_view, mut dropped_out) = (0usize, 0usize, 0usize);
+        let mut redropped = 0usize;
         let mut failures = FailureCounts::default();
         for run_i in 0..runs {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream((si * 1000 + run_i) as u64);
             let items = draw_objects(&Preset::Parcels { count: n }, &mut rng);
-            let (mut pile, _, _) = drop_pile(tray, &items, &mut rng);
-            // Calibration: the empty table (the tray's rim included).
-            let table = sensor.observe(&render(&k, &world_T_camera, tray, &[]), &mut rng);
-            let mut remaining: Vec<usize> = (0..items.len()).collect();
             let in_camera_view = |pile: &crate::scene::physics::PhysicsPile, i: usize| {
                 let c = camera_T_world
                     * Point3::from(pile.pose(i).expect("on the table").translation.vector);
                 k.pixel_of(&c).is_some()
             };
+            // The pile the robot is to clear lies in its camera's view: one
+            // whose parcel bounced out of it is dropped again, as an
+            // operator would, up to MAX_DROPS times.
+            let mut drops = 1;
+            let mut pile = loop {
+                let (pile, _, _) = drop_pile(tray, &items, &mut rng);
+                if drops == MAX_DROPS || (0..items.len()).all(|i| in_camera_view(&pile, i)) {
+                    break pile;
+                }
+                drops += 1;
+            };
+            redropped += usize::from(drops > 1);
+            // Calibration: the empty table (the tray's rim included).
+            let table = sensor.observe(&render(&k, &world_T_camera, tray, &[]), &mut rng);
+            let mut remaining: Vec<usize> = (0..items.len()).collect();
             dropped_out += remaining
                 .iter()
                 .filter(|&&i| !in_camera_view(&pile, i))
@@ -496,6 +538,7 @@ pub fn run(
             additional_grasps_pct: 100.0 * failed as f64 / parcels_total as f64,
             additional_actions_pct: 100.0 * (failed + pushes_sum) as f64 / parcels_total as f64,
             first_attempt_success_pct: 100.0 * first_ok as f64 / parcels_total as f64,
+            redropped_piles: redropped,
             dropped_out_of_view: dropped_out,
             left_out_of_view: out_of_view,
             left_in_view: in_view,
@@ -528,7 +571,7 @@ pub fn format_table(r: &ClearingReport) -> String {
         "actions %",
         "first-try %",
         "left in/out",
-        "dropped out"
+        "redrops/out"
     );
     for sc in &r.scenarios {
         let seed = SCENARIO_PARCELS
@@ -548,7 +591,7 @@ pub fn format_table(r: &ClearingReport) -> String {
             sc.additional_actions_pct,
             sc.first_attempt_success_pct,
             format!("{}/{}", sc.left_in_view, sc.left_out_of_view),
-            sc.dropped_out_of_view
+            format!("{}/{}", sc.redropped_piles, sc.dropped_out_of_view)
         ));
     }
     s.push_str(&format!(
@@ -572,6 +615,37 @@ pub fn format_table(r: &ClearingReport) -> String {
 mod tests {
     use super::*;
     use nalgebra::Isometry3;
+
+    #[test]
+    fn the_judge_sees_all_of_the_table_the_overhead_camera_sees() {
+        for width in [320, 960, 1280] {
+            let k = Sensor::zivid().with_width(width).intrinsics;
+            let world_T_camera =
+                look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
+            let (judge_k, judge_T) = judge_camera(&k);
+            let judge_T_world = judge_T.inverse();
+            for (c, r) in [
+                (0, 0),
+                (k.width - 1, 0),
+                (0, k.height - 1),
+                (k.width - 1, k.height - 1),
+            ] {
+                // The image corner's ray meets the table (z = 0) ...
+                let ray = world_T_camera.rotation * k.deproject_pixel(c, r, 1.0).coords;
+                let origin = world_T_camera * Point3::origin();
+                let on_table = origin + ray * (-origin.z / ray.z);
+                // ... well inside the judge's image, and so does a parcel's
+                // half length (0.1 m) beyond it.
+                let beyond = on_table + on_table.coords.normalize() * 0.1;
+                for p in [on_table, beyond] {
+                    assert!(
+                        judge_k.pixel_of(&(judge_T_world * p)).is_some(),
+                        "{width}: {p}"
+                    );
+                }
+            }
+        }
+    }
 
     /// Short clearing runs: every pile is cleared and most picks succeed first time.
     #[test]
