@@ -4,6 +4,7 @@
 //! is not entirely on one flat face of a parcel that nothing rests on; a
 //! failed pick disturbs the parcel it touched.
 
+use crate::grasp::collision::InvalidReason;
 use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
 use crate::grasp::Grasp;
 use crate::scene::objects::{Bin, Shape};
@@ -442,11 +443,26 @@ pub fn run(
                 } else {
                     None
                 };
-                let chosen = fresh.or_else(|| {
-                    push.is_none()
-                        .then(|| grasps.first().filter(|g| g.valid))
-                        .flatten()
-                });
+                // Nothing else left: the same grasp again, or a face that
+                // looks covered (the parcel on it may come along, or the
+                // vacuum sensor tells).
+                let covered = grasps
+                    .iter()
+                    .filter(|g| g.reason == Some(InvalidReason::Covered));
+                let last_resort = || {
+                    grasps.first().filter(|g| g.valid).or_else(|| {
+                        covered
+                            .clone()
+                            .find(|g| {
+                                let p = world_of(g);
+                                failed_at
+                                    .iter()
+                                    .all(|f| (p - f.world_p).xy().norm() >= RETRY_RADIUS_M)
+                            })
+                            .or_else(|| covered.clone().next())
+                    })
+                };
+                let chosen = fresh.or_else(|| push.is_none().then(last_resort).flatten());
                 if let Some(g) = chosen {
                     attempts += 1;
                     let vis = render(&judge_k, &judge_T, tray, &robjs).visible_fractions();

@@ -20,6 +20,8 @@ pub enum InvalidReason {
     ApproachTooSteep,
     /// The object is wider than the parallel gripper opens.
     OpeningTooWide,
+    /// Something lies on the parcel's face (parcel mode).
+    Covered,
 }
 
 impl InvalidReason {
@@ -30,6 +32,7 @@ impl InvalidReason {
             Self::Clutter => "gripper collides with neighbouring objects during approach",
             Self::ApproachTooSteep => "approach direction is tilted beyond the allowed angle",
             Self::OpeningTooWide => "object is wider than the gripper's maximum opening",
+            Self::Covered => "another parcel lies on the face",
         }
     }
 }

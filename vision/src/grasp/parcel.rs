@@ -3,7 +3,7 @@
 //! the planarity and tilt of the patch under the cup and its distance from
 //! the parcel's edges.
 
-use super::collision::check_approach;
+use super::collision::{check_approach, InvalidReason};
 use super::{fit, segment, Grasp, Gripper};
 use crate::camera::Intrinsics;
 use crate::depth::DepthImage;
@@ -229,7 +229,10 @@ fn prepare(
     Ok(Prepared { sigma, cup_px, seg })
 }
 
-/// Best suction grasps on parcels, from the top parcel down (valid ones first).
+/// Best suction grasps on parcels, from the top parcel down (valid ones
+/// first). A face that something lies on (see [`covered_fraction`] and
+/// [`covered_inside_fraction`]) gives an invalid grasp, reason
+/// [`InvalidReason::Covered`]: the best place to try when nothing else is left.
 pub fn parcel_grasps(
     depth: &DepthImage,
     table: &DepthImage,
@@ -264,15 +267,12 @@ pub fn parcel_grasps(
     let mut out = Vec::new();
     for &(top, si) in order.iter().take(12) {
         let s = &seg.segments[si];
-        let cov = covered_fraction(depth, table, &seg.labels, si as u32, &s.pixels);
-        if cov > MAX_COVERED_FRACTION {
-            continue;
-        }
-        if covered_inside_fraction(depth, table, k, &seg.labels, si as u32, &s.pixels)
-            > MAX_COVERED_INSIDE_FRACTION
-        {
-            continue;
-        }
+        // Something lies on it: its best suction point is returned, but not
+        // as a valid grasp.
+        let covered = covered_fraction(depth, table, &seg.labels, si as u32, &s.pixels)
+            > MAX_COVERED_FRACTION
+            || covered_inside_fraction(depth, table, k, &seg.labels, si as u32, &s.pixels)
+                > MAX_COVERED_INSIDE_FRACTION;
         // Distance of every region pixel to the nearest pixel outside the region.
         let (bx0, by0, bx1, by1) = s.bbox;
         let (bw, bh) = (bx1 - bx0 + 3, by1 - by0 + 3);
@@ -376,11 +376,16 @@ pub fn parcel_grasps(
             depth,
             k,
         );
+        let reason = if covered {
+            Some(InvalidReason::Covered)
+        } else {
+            check.err()
+        };
         out.push(Grasp {
             class: ObjectClass::Parcel,
             camera_T_grasp: pose,
-            valid: check.is_ok(),
-            reason: check.err(),
+            valid: reason.is_none(),
+            reason,
             score: top + 0.001 * score,
             opening_width_m: None,
             pixel,
@@ -1104,6 +1109,15 @@ mod tests {
             let up = world_T_camera.inverse().rotation * Vector3::z();
             let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap();
             assert_eq!(grasped_on(&grasps, &world_T_camera, h, &under), !covers);
+            // The covered face is still offered, as a grasp that is not valid.
+            let offered = grasps.iter().any(|g| {
+                g.reason == Some(InvalidReason::Covered) && {
+                    let p = under.inverse()
+                        * (world_T_camera * Point3::from(g.camera_T_grasp.translation.vector));
+                    p.x.abs() <= h[0] && p.y.abs() <= h[1]
+                }
+            });
+            assert_eq!(offered, covers);
         }
     }
 
