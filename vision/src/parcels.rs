@@ -43,12 +43,12 @@ const FOOTPRINT_FLATNESS_M: f64 = 0.0015;
 /// counts as "nothing on top".
 const TOP_VISIBLE_FRACTION: f64 = 0.97;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
-const JUDGE_HEIGHT_M: f64 = 30.0;
+pub const JUDGE_HEIGHT_M: f64 = 30.0;
 /// Size of the judge camera's pixels at the table, metres.
-const JUDGE_PIXEL_M: f64 = 0.002;
+pub const JUDGE_PIXEL_M: f64 = 0.002;
 /// How much more of the table than the overhead camera's view the judge
 /// camera sees (a parcel partly in the robot's view is wholly in the judge's).
-const JUDGE_VIEW_MARGIN: f64 = 1.3;
+pub const JUDGE_VIEW_MARGIN: f64 = 1.3;
 
 /// The ground-truth judge's camera for an overhead camera `k` at
 /// [`CAMERA_HEIGHT_M`]: straight above the table at [`JUDGE_HEIGHT_M`],
