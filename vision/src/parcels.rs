@@ -417,12 +417,13 @@ pub fn run(
                     |g: &Grasp| world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
                 // The vacuum sensor tells the robot a grasp failed: it tries
                 // elsewhere before it tries the same spot again.
-                let fresh = grasps.iter().filter(|g| g.valid).find(|g| {
+                let away_from_failures = |g: &&Grasp| {
                     let p = world_of(g);
                     failed_at
                         .iter()
                         .all(|f| (p - f.world_p).xy().norm() >= RETRY_RADIUS_M)
-                });
+                };
+                let fresh = grasps.iter().filter(|g| g.valid).find(away_from_failures);
                 let push = if fresh.is_none() {
                     // A push that was made since the last pick did not help:
                     // another one first, the same again only when none is left.
@@ -453,12 +454,7 @@ pub fn run(
                     grasps.first().filter(|g| g.valid).or_else(|| {
                         covered
                             .clone()
-                            .find(|g| {
-                                let p = world_of(g);
-                                failed_at
-                                    .iter()
-                                    .all(|f| (p - f.world_p).xy().norm() >= RETRY_RADIUS_M)
-                            })
+                            .find(away_from_failures)
                             .or_else(|| covered.clone().next())
                     })
                 };
