@@ -372,8 +372,13 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
     let show = |name: &str, o: &crate::link::throw_trial::ThrowOutcome| {
         println!("{name}:");
         println!(
-            "  release  planned t = {:.3} ms, achieved {:.3} ms (error {:+.1} µs)",
+            "  release  planned t = {:.3} ms, scheduled {:.3} ms (+{} µs drive delay), \
+             achieved {:.3} ms (error {:+.1} µs)",
             f64::from(o.planned_release_path_time_us) * 1e-3,
+            (f64::from(o.planned_release_path_time_us)
+                + f64::from(o.release_delay_compensation_us))
+                * 1e-3,
+            o.release_delay_compensation_us,
             o.achieved_release_path_time_us * 1e-3,
             o.release_time_error_us
         );
