@@ -11,6 +11,7 @@ use crate::error::VisionError;
 use crate::scene::objects::ObjectClass;
 use image::{GrayImage, Luma};
 use imageproc::distance_transform::euclidean_squared_distance_transform;
+use imageproc::region_labelling::{connected_components, Connectivity};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -139,15 +140,34 @@ pub fn covered_inside_fraction(
     pixels: &[u32],
 ) -> f64 {
     let (border, covered) = covered_border(depth, table, labels, id, pixels);
+    if covered.is_empty() {
+        return 0.0;
+    }
+    let pts: Vec<Point3<f64>> = pixels.iter().map(|&p| pixel_point(depth, k, p)).collect();
+    fit::pca(&pts).map_or(0.0, |plane| {
+        inside_share(depth, k, &plane, &pts, &covered, border)
+    })
+}
+
+/// The camera-frame point of pixel index `i`.
+fn pixel_point(depth: &DepthImage, k: &Intrinsics, i: u32) -> Point3<f64> {
+    let w = depth.width;
+    k.deproject_pixel(i % w, i / w, f64::from(depth.data_m[i as usize]))
+}
+
+/// [`covered_inside_fraction`] from its parts: the region's plane (its
+/// points' PCA) and points, its covered border pixels and its border length.
+fn inside_share(
+    depth: &DepthImage,
+    k: &Intrinsics,
+    (c0, _, vecs): &fit::Pca,
+    pts: &[Point3<f64>],
+    covered: &[u32],
+    border: usize,
+) -> f64 {
     if border == 0 || covered.is_empty() {
         return 0.0;
     }
-    let w = depth.width;
-    let point = |i: u32| k.deproject_pixel(i % w, i / w, f64::from(depth.data_m[i as usize]));
-    let pts: Vec<Point3<f64>> = pixels.iter().map(|&p| point(p)).collect();
-    let Some((c0, _, vecs)) = fit::pca(&pts) else {
-        return 0.0;
-    };
     // Coordinates in the face plane, along the rectangle's sides.
     let in_plane = |p: &Point3<f64>| {
         let d = p - c0;
@@ -170,7 +190,7 @@ pub fn covered_inside_fraction(
     let inside = covered
         .iter()
         .filter(|&&p| {
-            let q = rot * in_plane(&point(p));
+            let q = rot * in_plane(&pixel_point(depth, k, p));
             let to_side = (q - lo).min().min((hi - q).min());
             to_side > COVER_INSIDE_MARGIN_M
         })
@@ -243,7 +263,7 @@ pub fn parcel_grasps(
 ) -> Result<Vec<Grasp>, VisionError> {
     let Prepared { sigma, cup_px, seg } = prepare(depth, table, k, cfg)?;
     let w = depth.width;
-    let point = |i: u32| k.deproject_pixel(i % w, i / w, f64::from(depth.data_m[i as usize]));
+    let point = |i: u32| pixel_point(depth, k, i);
     let mut order: Vec<(f64, usize)> = seg
         .segments
         .iter()
@@ -267,12 +287,16 @@ pub fn parcel_grasps(
     let mut out = Vec::new();
     for &(top, si) in order.iter().take(12) {
         let s = &seg.segments[si];
+        let pts: Vec<Point3<f64>> = s.pixels.iter().map(|&p| point(p)).collect();
+        let plane = fit::pca(&pts);
         // Something lies on it: its best suction point is returned, but not
         // as a valid grasp.
-        let covered = covered_fraction(depth, table, &seg.labels, si as u32, &s.pixels)
-            > MAX_COVERED_FRACTION
-            || covered_inside_fraction(depth, table, k, &seg.labels, si as u32, &s.pixels)
-                > MAX_COVERED_INSIDE_FRACTION;
+        let (border, covered_px) = covered_border(depth, table, &seg.labels, si as u32, &s.pixels);
+        let covered = covered_px.len() as f64 > MAX_COVERED_FRACTION * border as f64
+            || plane.as_ref().is_some_and(|plane| {
+                inside_share(depth, k, plane, &pts, &covered_px, border)
+                    > MAX_COVERED_INSIDE_FRACTION
+            });
         // Distance of every region pixel to the nearest pixel outside the region.
         let (bx0, by0, bx1, by1) = s.bbox;
         let (bw, bh) = (bx1 - bx0 + 3, by1 - by0 + 3);
@@ -284,9 +308,7 @@ pub fn parcel_grasps(
         // Pixels the region encloses that lie on its plane (or have no
         // depth) are holes the segmentation left around sensor dropouts,
         // not edges of the face.
-        if let Some((c0, _, vecs)) =
-            fit::pca(&s.pixels.iter().map(|&p| point(p)).collect::<Vec<_>>())
-        {
+        if let Some((c0, _, vecs)) = plane {
             let on_face = |i: usize| {
                 depth.data_m[i] <= 0.0
                     || (point(i as u32) - c0).dot(&vecs[0]).abs() < ENCLOSED_ON_FACE_M + 3.0 * sigma
@@ -415,43 +437,14 @@ fn fill_enclosed(
     on_face: impl Fn(usize) -> bool,
 ) {
     let (bw, bh) = outside.dimensions();
-    let mut reached = vec![false; (bw * bh) as usize];
-    let mut stack: Vec<(u32, u32)> = Vec::new();
-    for x in 0..bw {
-        stack.push((x, 0));
-        stack.push((x, bh - 1));
-    }
-    for y in 0..bh {
-        stack.push((0, y));
-        stack.push((bw - 1, y));
-    }
-    while let Some((x, y)) = stack.pop() {
-        let i = (y * bw + x) as usize;
-        if reached[i] || outside.get_pixel(x, y)[0] == 0 {
-            continue;
-        }
-        reached[i] = true;
-        if x > 0 {
-            stack.push((x - 1, y));
-        }
-        if y > 0 {
-            stack.push((x, y - 1));
-        }
-        if x + 1 < bw {
-            stack.push((x + 1, y));
-        }
-        if y + 1 < bh {
-            stack.push((x, y + 1));
-        }
-    }
-    // Inner pixels only: the frame is reached from itself.
+    // Components of the pixels outside the region; those the frame does not
+    // belong to are enclosed.
+    let parts = connected_components(&*outside, Connectivity::Four, Luma([0u8]));
+    let frame = parts.get_pixel(0, 0)[0];
     for y in 1..bh.saturating_sub(1) {
         for x in 1..bw.saturating_sub(1) {
-            let i = (y * bw + x) as usize;
-            if !reached[i]
-                && outside.get_pixel(x, y)[0] != 0
-                && on_face(((y0 + y - 1) * width + x0 + x - 1) as usize)
-            {
+            let part = parts.get_pixel(x, y)[0];
+            if part != 0 && part != frame && on_face(((y0 + y - 1) * width + x0 + x - 1) as usize) {
                 outside.put_pixel(x, y, Luma([0]));
             }
         }
