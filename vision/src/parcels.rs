@@ -1,16 +1,17 @@
 //! Parcel clearing runs (the seed's Table 5.1): a pile of parcels on the
 //! table is cleared one suction pick at a time; after each pick the picked
 //! parcel is removed and the pile settles again. A pick fails when the cup
-//! is not entirely on one flat face of a parcel that nothing rests on; a
+//! is not entirely on one flat face of a parcel with nothing on that face; a
 //! failed pick disturbs the parcel it touched.
 
+use crate::camera::Intrinsics;
 use crate::grasp::collision::InvalidReason;
 use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
 use crate::grasp::Grasp;
 use crate::scene::objects::{Bin, Shape};
-use crate::scene::render::{render, RenderObject};
+use crate::scene::render::{render, RenderObject, Rendering};
 use crate::scene::{draw_objects, drop_pile, look_at, Preset, Sensor};
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -39,9 +40,9 @@ pub const TRAY: Bin = Bin {
 const FOOTPRINT_SAMPLES: usize = 24;
 /// Largest deviation of a footprint point from the face plane, metres.
 const FOOTPRINT_FLATNESS_M: f64 = 0.0015;
-/// Smallest fraction of a parcel's silhouette seen from straight above that
-/// counts as "nothing on top".
-const TOP_VISIBLE_FRACTION: f64 = 0.97;
+/// Smallest fraction of the grasped face seen from straight above that
+/// counts as "nothing on it".
+pub const TOP_VISIBLE_FRACTION: f64 = 0.97;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
 pub const JUDGE_HEIGHT_M: f64 = 30.0;
 /// Size of the judge camera's pixels at the table, metres.
@@ -180,6 +181,10 @@ pub struct ScenarioReport {
     pub left_in_view: usize,
     /// Failed grasp attempts by the judge's reason.
     pub failures: FailureCounts,
+    /// Successful picks of a parcel with less than [`TOP_VISIBLE_FRACTION`]
+    /// of its whole silhouette seen from above (a neighbour leaning on its
+    /// side, or hiding a side face), its grasped face free.
+    pub picks_side_occluded: usize,
 }
 
 /// Failed grasp attempts by [`PickFailure`].
@@ -237,6 +242,9 @@ pub struct ClearingReport {
     pub first_attempt_success_pct: f64,
     /// Over all scenarios: failed grasp attempts by reason.
     pub failures: FailureCounts,
+    /// Over all scenarios: successful picks of a parcel something leans on
+    /// ([`ScenarioReport::picks_side_occluded`]).
+    pub picks_side_occluded: usize,
 }
 
 /// Why the ground-truth judge refused a pick.
@@ -244,7 +252,8 @@ pub struct ClearingReport {
 pub enum PickFailure {
     /// The suction point is on the table, not on a parcel.
     NoParcel,
-    /// Something rests on the parcel (less than 97 % of its silhouette seen from above).
+    /// Something rests on the face the cup is on (less than 97 % of that
+    /// face seen from straight above).
     Covered,
     /// A ray along the approach through the cup's centre or rim misses the parcel.
     Missed,
@@ -254,12 +263,65 @@ pub enum PickFailure {
     NotFlat,
 }
 
+/// The ground-truth judge's view of the pile: a rendering of every parcel
+/// from a camera straight above ([`judge_camera`]).
+#[derive(Debug, Clone, Copy)]
+pub struct JudgeView<'a> {
+    /// The judge camera's intrinsics.
+    pub k: &'a Intrinsics,
+    /// Its pose.
+    pub world_T_camera: &'a Isometry3<f64>,
+    /// What it sees: instance ids, and each parcel's pixels without occlusion.
+    pub rendering: &'a Rendering,
+}
+
+impl JudgeView<'_> {
+    /// Share of the face with outward normal `face_normal` (object frame) of
+    /// object `index` that the judge camera sees: of the pixels where, alone,
+    /// the object shows that face, those where it is not hidden by another.
+    /// 0.0 when the camera does not see the face at all.
+    pub fn face_visible_fraction(
+        &self,
+        index: usize,
+        shape: &Shape,
+        world_T_object: &Isometry3<f64>,
+        face_normal: &Vector3<f64>,
+    ) -> f64 {
+        let Some(mask) = self.rendering.full_masks.get(index) else {
+            return 0.0;
+        };
+        let object_T_camera = world_T_object.inverse() * self.world_T_camera;
+        let origin = Point3::from(object_T_camera.translation.vector);
+        let w = self.rendering.width;
+        let id = index as u16 + 1;
+        let (mut on_face, mut seen) = (0usize, 0usize);
+        for &p in mask {
+            let d = object_T_camera.rotation * self.k.ray(p % w, p / w);
+            if shape
+                .ray_hit(&origin, &d)
+                .is_some_and(|h| (h.normal - face_normal).norm() < 1e-9)
+            {
+                on_face += 1;
+                seen += usize::from(self.rendering.instance[p as usize] == id);
+            }
+        }
+        if on_face == 0 {
+            0.0
+        } else {
+            seen as f64 / on_face as f64
+        }
+    }
+}
+
 /// Judges a pick on the ground truth: the index (into `objects`) of the
-/// parcel picked, or why the pick fails.
+/// parcel picked, or why the pick fails. `instance_at_pixel` is the id
+/// (index + 1, 0 = table) the robot's camera sees at the suction point.
+/// Only the face under the cup has to be free: a neighbour leaning on the
+/// parcel's side does not hold it down.
 pub fn judge_pick(
-    objects: &[(usize, Shape, nalgebra::Isometry3<f64>)],
+    objects: &[(usize, Shape, Isometry3<f64>)],
     instance_at_pixel: u16,
-    visible_fraction: &[f64],
+    judge: &JudgeView<'_>,
     world_p: &Point3<f64>,
     world_approach: &Vector3<f64>,
     cup_radius_m: f64,
@@ -268,9 +330,6 @@ pub fn judge_pick(
         return Err(PickFailure::NoParcel);
     }
     let idx = instance_at_pixel as usize - 1;
-    if visible_fraction[idx] < TOP_VISIBLE_FRACTION {
-        return Err(PickFailure::Covered);
-    }
     let (_, shape, world_T_object) = &objects[idx];
     let object_T_world = world_T_object.inverse();
     let d = object_T_world.rotation * world_approach;
@@ -280,6 +339,11 @@ pub fn judge_pick(
     let centre = shape
         .ray_hit(&(p - d * standoff), &d)
         .ok_or(PickFailure::Missed)?;
+    if judge.face_visible_fraction(idx, shape, world_T_object, &centre.normal)
+        < TOP_VISIBLE_FRACTION
+    {
+        return Err(PickFailure::Covered);
+    }
     for i in 0..FOOTPRINT_SAMPLES {
         let a = std::f64::consts::TAU * i as f64 / FOOTPRINT_SAMPLES as f64;
         let q = p + (u * a.cos() + v * a.sin()) * cup_radius_m;
@@ -338,11 +402,13 @@ pub fn run(
         (0usize, 0usize, 0usize, 0usize);
     let (mut all_first, mut all_cleared, mut all_runs) = (0usize, 0usize, 0usize);
     let mut all_failures = FailureCounts::default();
+    let mut all_side_occluded = 0usize;
     for (si, &n) in scenarios.iter().enumerate() {
         let (mut attempts_sum, mut pushes_sum, mut picked_sum) = (0usize, 0usize, 0usize);
         let (mut cleared, mut first_ok) = (0usize, 0usize);
         let (mut out_of_view, mut in_view, mut dropped_out) = (0usize, 0usize, 0usize);
         let mut redropped = 0usize;
+        let mut side_occluded = 0usize;
         let mut failures = FailureCounts::default();
         for run_i in 0..runs {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -461,15 +527,23 @@ pub fn run(
                 let chosen = fresh.or_else(|| push.is_none().then(last_resort).flatten());
                 if let Some(g) = chosen {
                     attempts += 1;
-                    let vis = render(&judge_k, &judge_T, tray, &robjs).visible_fractions();
+                    let judged = render(&judge_k, &judge_T, tray, &robjs);
+                    let judge = JudgeView {
+                        k: &judge_k,
+                        world_T_camera: &judge_T,
+                        rendering: &judged,
+                    };
                     let col = (g.pixel[0] as u32).min(k.width - 1);
                     let row = (g.pixel[1] as u32).min(k.height - 1);
                     let id = r.instance[(row * k.width + col) as usize];
                     let world_p = world_of(g);
                     let world_z =
                         world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
-                    match judge_pick(&objects, id, &vis, &world_p, &world_z, cfg.cup_radius_m) {
+                    match judge_pick(&objects, id, &judge, &world_p, &world_z, cfg.cup_radius_m) {
                         Ok(local) => {
+                            side_occluded += usize::from(
+                                judged.visible_fractions()[local] < TOP_VISIBLE_FRACTION,
+                            );
                             let index = objects[local].0;
                             if !failed_on[index] {
                                 first_ok += 1;
@@ -540,6 +614,7 @@ pub fn run(
         all_cleared += cleared;
         all_runs += runs;
         all_failures.merge(&failures);
+        all_side_occluded += side_occluded;
         let failed = attempts_sum - picked_sum;
         reports.push(ScenarioReport {
             parcels: n,
@@ -551,6 +626,7 @@ pub fn run(
             additional_actions_pct: 100.0 * (failed + pushes_sum) as f64 / parcels_total as f64,
             first_attempt_success_pct: 100.0 * first_ok as f64 / parcels_total as f64,
             redropped_piles: redropped,
+            picks_side_occluded: side_occluded,
             dropped_out_of_view: dropped_out,
             left_out_of_view: out_of_view,
             left_in_view: in_view,
@@ -566,6 +642,7 @@ pub fn run(
         cleared_pct: 100.0 * all_cleared as f64 / all_runs.max(1) as f64,
         first_attempt_success_pct: per(all_first),
         failures: all_failures,
+        picks_side_occluded: all_side_occluded,
     }
 }
 
@@ -620,13 +697,17 @@ pub fn format_table(r: &ClearingReport) -> String {
         f.missed,
         f.no_parcel
     ));
+    s.push_str(&format!(
+        "picks of a parcel something leans on (its grasped face free): {}\n",
+        r.picks_side_occluded
+    ));
     s
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Isometry3;
+    use nalgebra::{Translation3, UnitQuaternion};
 
     #[test]
     fn the_judge_sees_all_of_the_table_the_overhead_camera_sees() {
@@ -821,53 +902,118 @@ mod tests {
         );
     }
 
+    /// The judge's camera and its rendering of `objects`.
+    fn judged(
+        objects: &[(usize, Shape, Isometry3<f64>)],
+    ) -> (Intrinsics, Isometry3<f64>, Rendering) {
+        let (judge_k, judge_T) = judge_camera(&Sensor::zivid().with_width(960).intrinsics);
+        let robjs: Vec<RenderObject<'_>> = objects
+            .iter()
+            .map(|(_, shape, pose)| RenderObject {
+                shape,
+                world_T_object: *pose,
+            })
+            .collect();
+        let r = render(&judge_k, &judge_T, None, &robjs);
+        (judge_k, judge_T, r)
+    }
+
     #[test]
-    fn a_pick_succeeds_in_the_middle_of_a_face_and_fails_over_its_edge() {
+    fn a_pick_succeeds_in_the_middle_of_a_face_and_fails_over_its_edge_or_under_a_parcel() {
         let h = [0.08, 0.05, 0.03];
-        let objects = vec![(
+        let parcel = (
             0usize,
             Shape::Cuboid { half_extents_m: h },
             Isometry3::translation(0.0, 0.0, h[2]),
-        )];
+        );
         let down = Vector3::new(0.0, 0.0, -1.0);
         let top = 2.0 * h[2];
-        assert_eq!(
-            judge_pick(
-                &objects,
-                1,
-                &[1.0],
-                &Point3::new(0.01, 0.0, top),
-                &down,
-                0.015
-            )
-            .ok(),
-            Some(0)
+        let judge_alone = |objects: &[(usize, Shape, Isometry3<f64>)], x: f64| {
+            let (k, t, r) = judged(objects);
+            let judge = JudgeView {
+                k: &k,
+                world_T_camera: &t,
+                rendering: &r,
+            };
+            judge_pick(objects, 1, &judge, &Point3::new(x, 0.0, top), &down, 0.015)
+        };
+        let alone = [parcel];
+        assert_eq!(judge_alone(&alone, 0.01), Ok(0));
+        // Cup hanging 5 mm over the edge: the rim's rays miss the parcel.
+        assert_eq!(judge_alone(&alone, 0.07), Err(PickFailure::Missed));
+        // A small parcel lies on one end of its top face: the cup at the
+        // other end still fails.
+        let on_top = (
+            1usize,
+            Shape::Cuboid {
+                half_extents_m: [0.03, 0.03, 0.01],
+            },
+            Isometry3::translation(0.07, 0.0, top + 0.01),
         );
-        // Cup hanging 5 mm over the edge.
         assert_eq!(
-            judge_pick(
-                &objects,
-                1,
-                &[1.0],
-                &Point3::new(0.07, 0.0, top),
-                &down,
-                0.015
-            )
-            .ok(),
-            None
+            judge_alone(&[parcel, on_top], -0.04),
+            Err(PickFailure::Covered)
         );
-        // Something lies on it.
+    }
+
+    /// A parcel tilted 20° shows one side face from above; a slab over that
+    /// side face (a neighbour leaning on it) hides part of its silhouette
+    /// but none of its top face, which the cup then holds.
+    #[test]
+    fn a_neighbour_over_a_side_face_does_not_hold_the_parcel_down() {
+        let h = [0.08, 0.05, 0.03];
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians());
+        let world_T_parcel = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), tilt);
+        let slab = Isometry3::translation(0.0, 0.06, 0.15);
+        let objects = [
+            (0usize, Shape::Cuboid { half_extents_m: h }, world_T_parcel),
+            (
+                1usize,
+                Shape::Cuboid {
+                    half_extents_m: [0.06, 0.02, 0.005],
+                },
+                slab,
+            ),
+        ];
+        let (k, t, r) = judged(&objects);
+        assert!(
+            r.visible_fractions()[0] < TOP_VISIBLE_FRACTION,
+            "{:?}",
+            r.visible_fractions()
+        );
+        let judge = JudgeView {
+            k: &k,
+            world_T_camera: &t,
+            rendering: &r,
+        };
+        let top_normal = tilt * Vector3::z();
+        let centre = world_T_parcel * Point3::new(0.0, 0.0, h[2]);
+        assert!(
+            (judge.face_visible_fraction(0, &objects[0].1, &world_T_parcel, &Vector3::z()) - 1.0)
+                .abs()
+                < 1e-9
+        );
+        assert!(
+            judge.face_visible_fraction(0, &objects[0].1, &world_T_parcel, &Vector3::y()) < 0.9
+        );
         assert_eq!(
-            judge_pick(
-                &objects,
-                1,
-                &[0.5],
-                &Point3::new(0.01, 0.0, top),
-                &down,
-                0.015
-            )
-            .ok(),
-            None
+            judge_pick(&objects, 1, &judge, &centre, &-top_normal, 0.015),
+            Ok(0)
+        );
+        // The slab moved over the top face's edge covers the face.
+        let objects = [
+            objects[0],
+            (1, objects[1].1, Isometry3::translation(0.0, 0.03, 0.16)),
+        ];
+        let (k, t, r) = judged(&objects);
+        let judge = JudgeView {
+            k: &k,
+            world_T_camera: &t,
+            rendering: &r,
+        };
+        assert_eq!(
+            judge_pick(&objects, 1, &judge, &centre, &-top_normal, 0.015),
+            Err(PickFailure::Covered)
         );
     }
 }

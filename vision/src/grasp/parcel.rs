@@ -478,6 +478,11 @@ const FALL_MARGIN_M: f64 = 0.03;
 pub const AVOID_RADIUS_M: f64 = 0.03;
 /// Longest free run looked for beside a parcel, metres.
 const MAX_FREE_RUN_M: f64 = 0.25;
+/// How far beyond a parcel the room before the edge of the view is looked
+/// for; further counts as unlimited, metres.
+const MAX_ROOM_RUN_M: f64 = 0.7;
+/// Step of the free-table walk, metres.
+const RUN_STEP_M: f64 = 0.002;
 
 /// A push that topples a parcel standing on a narrow face, planned from the
 /// depth image and the calibration table depth alone. The tool comes down
@@ -501,13 +506,16 @@ pub struct TopplePush {
     pub top_length_m: f64,
     /// Free table beyond the parcel in the push direction, metres (at most 0.25 m).
     pub free_run_m: f64,
+    /// Free table between the parcel and the edge of the view in the push
+    /// direction, gaps beyond neighbours included, metres (0.7 m: further).
+    pub room_m: f64,
     /// Pixel of the top face's centre.
     pub pixel: [f64; 2],
 }
 
 /// One candidate push direction of a parcel.
 struct PushChoice {
-    /// Preference: free run (up to what the parcel needs) and a bias inwards.
+    /// Preference: free run and room (each up to what the parcel needs) and a bias inwards.
     key: f64,
     /// Horizontal unit direction, camera frame.
     dir: Vector3<f64>,
@@ -517,6 +525,8 @@ struct PushChoice {
     across: f64,
     /// Free table beyond the face along `dir`, metres.
     free: f64,
+    /// Room before the edge of the view along `dir`, metres.
+    room: f64,
 }
 
 /// Long and short axes of 2-D points: (mean, long axis unit vector).
@@ -785,36 +795,59 @@ pub fn topple_push(
                 {
                     continue;
                 }
-                // Free table beyond the face in the push direction, at table level.
+                // Free table beyond the face in the push direction, at table
+                // level, up to the first thing standing on it; and the room
+                // the push has before the edge of the view: the free table
+                // between there and the edge, into which a neighbour the
+                // parcel falls against is shoved (a chain of them), counted
+                // where the parcel's top would still be in view.
                 let base = centre - up * centre_h;
-                let mut free = 0.0;
-                let mut d = front + 0.002;
-                while free < MAX_FREE_RUN_M {
+                let (mut free, mut room) = (0.0, 0.0);
+                let mut met_neighbour = false;
+                let mut reached_edge = false;
+                let mut d = front + RUN_STEP_M;
+                while d - front < MAX_ROOM_RUN_M {
                     let q = base + dir * d;
                     let Some((c, r)) = k.pixel_of(&q) else {
+                        reached_edge = true;
                         break;
                     };
+                    reached_edge |= k.pixel_of(&(q + up * top)).is_none();
                     let i = (r * w + c) as usize;
                     // Something standing on the table there, unless it is
                     // this parcel's own side seen in perspective.
-                    if seg.labels[i] != si as u32
+                    let occupied = seg.labels[i] != si as u32
                         && above_floor(i).is_some_and(|v| v > OBSTACLE_HEIGHT_M)
                         && (k.deproject_pixel(c, r, f64::from(depth.data_m[i])) - centre).dot(&dir)
-                            > front + OWN_SIDE_M
-                    {
-                        break;
+                            > front + OWN_SIDE_M;
+                    met_neighbour |= occupied;
+                    if !occupied {
+                        if !reached_edge {
+                            room += RUN_STEP_M;
+                        }
+                        if !met_neighbour && free < MAX_FREE_RUN_M {
+                            free += RUN_STEP_M;
+                        }
                     }
-                    free += 0.002;
-                    d += 0.002;
+                    d += RUN_STEP_M;
+                }
+                if !reached_edge {
+                    room = MAX_ROOM_RUN_M;
                 }
                 // Enough free table for the parcel to fall on (its height and
-                // a margin) is all that counts; among such sides, or when
-                // neither has it, the one towards the optical axis, away
-                // from the edge of the view.
+                // a margin), or else room for what it falls against to move
+                // into, is what counts; among sides with both, the one
+                // towards the optical axis, away from the edge of the view.
+                let need = top + FALL_MARGIN_M;
+                // Not where the parcel, or what it falls against, would be
+                // shoved out of the view, where the robot could not pick it.
+                if room < need {
+                    continue;
+                }
                 let inward = -(centre.coords - up * centre.coords.dot(&up))
                     .try_normalize(1e-9)
                     .map_or(0.0, |c| c.dot(&dir));
-                let key = free.min(top + FALL_MARGIN_M) + 0.01 * inward;
+                let key = free.min(need) + room.min(need) + 0.01 * inward;
                 if choice.as_ref().is_none_or(|c| key > c.key) {
                     choice = Some(PushChoice {
                         key,
@@ -822,6 +855,7 @@ pub fn topple_push(
                         start,
                         across: back + front,
                         free,
+                        room,
                     });
                 }
             }
@@ -831,6 +865,7 @@ pub fn topple_push(
             start,
             across,
             free,
+            room,
             ..
         }) = choice
         else {
@@ -851,6 +886,7 @@ pub fn topple_push(
                     top_width_m: width,
                     top_length_m: length,
                     free_run_m: free,
+                    room_m: room,
                     pixel: [u, v],
                 },
             ));
@@ -1016,6 +1052,53 @@ mod tests {
                 assert!(push.free_run_m > 0.2, "{push:?}");
             }
         }
+    }
+
+    /// A box standing on its narrow face 100 mm from the edge of the view,
+    /// a low flat box 20 mm from its other side: the wider free strip leads
+    /// out of the view, where the toppled box would lie beyond the robot's
+    /// sight; the push goes the other way, against the low box, which has
+    /// the table beyond it to move into.
+    #[test]
+    fn a_parcel_near_the_edge_of_the_view_is_pushed_inwards() {
+        let (k, world_T_camera, _, _) = frame(&[]);
+        // Where the view's +x edge meets the table.
+        let edge_x = [0, k.width - 1]
+            .into_iter()
+            .map(|c| {
+                let ray = world_T_camera.rotation * k.deproject_pixel(c, k.height / 2, 1.0).coords;
+                let o = world_T_camera * Point3::origin();
+                (o + ray * (-o.z / ray.z)).x
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
+        let x_c = edge_x - 0.10 - 0.012;
+        let standing = ([0.012, 0.08, 0.05], Isometry3::translation(x_c, 0.0, 0.05));
+        let low = (
+            [0.05, 0.08, 0.01],
+            Isometry3::translation(x_c - 0.012 - 0.02 - 0.05, 0.0, 0.01),
+        );
+        let (k, world_T_camera, depth, table) = frame(&[standing, low]);
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let cfg = ParcelConfig::default();
+        let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[])
+            .unwrap()
+            .expect("a push");
+        let dir = world_T_camera.rotation * push.direction;
+        assert!(
+            dir.x < -0.99,
+            "inwards, against the low box: {dir} {push:?}"
+        );
+        assert!(push.free_run_m < 0.03, "{push:?}");
+        assert!(push.room_m >= 0.13, "{push:?}");
+        // Without the low box the only push with room is the same one.
+        let (k, world_T_camera, depth, table) = frame(&[standing]);
+        let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[])
+            .unwrap()
+            .expect("a push");
+        assert!(
+            (world_T_camera.rotation * push.direction).x < -0.99,
+            "{push:?}"
+        );
     }
 
     #[test]
