@@ -5,6 +5,7 @@
 //! failed pick disturbs the parcel it touched.
 
 use crate::camera::Intrinsics;
+use crate::depth::DepthImage;
 use crate::grasp::collision::InvalidReason;
 use crate::grasp::parcel::{parcel_grasps, topple_push, ParcelConfig};
 use crate::grasp::Grasp;
@@ -40,9 +41,14 @@ pub const TRAY: Bin = Bin {
 const FOOTPRINT_SAMPLES: usize = 24;
 /// Largest deviation of a footprint point from the face plane, metres.
 const FOOTPRINT_FLATNESS_M: f64 = 0.0015;
-/// Smallest fraction of the grasped face seen from straight above that
-/// counts as "nothing on it".
+/// Smallest fraction of the grasped face (and of every face within
+/// [`UPWARD_FACE_MAX_TILT_DEG`] of up) seen from straight above that counts
+/// as "nothing on it".
 pub const TOP_VISIBLE_FRACTION: f64 = 0.97;
+/// Faces of a picked parcel up to this tilt from up must be free as well as
+/// the grasped one: something lying on them rests on the parcel. Steeper
+/// sides may have a neighbour leaning on them, degrees.
+pub const UPWARD_FACE_MAX_TILT_DEG: f64 = 60.0;
 /// Height of the near-orthographic judge camera that decides "nothing on top", metres.
 pub const JUDGE_HEIGHT_M: f64 = 30.0;
 /// Size of the judge camera's pixels at the table, metres.
@@ -114,7 +120,7 @@ struct FailedGrasp {
 /// whichever is larger (a pixel valid in one image only counts as changed);
 /// 1 when the point is outside the view.
 fn changed_fraction(
-    now: &crate::depth::DepthImage,
+    now: &DepthImage,
     then: &[f32],
     k: &crate::camera::Intrinsics,
     camera_p: &Point3<f64>,
@@ -182,8 +188,9 @@ pub struct ScenarioReport {
     /// Failed grasp attempts by the judge's reason.
     pub failures: FailureCounts,
     /// Successful picks of a parcel with less than [`TOP_VISIBLE_FRACTION`]
-    /// of its whole silhouette seen from above (a neighbour leaning on its
-    /// side, or hiding a side face), its grasped face free.
+    /// of its whole silhouette seen from above, its grasped face and faces
+    /// within [`UPWARD_FACE_MAX_TILT_DEG`] of up free: a neighbour leaning
+    /// on a steeper side, or hiding one.
     pub picks_side_occluded: usize,
 }
 
@@ -252,8 +259,8 @@ pub struct ClearingReport {
 pub enum PickFailure {
     /// The suction point is on the table, not on a parcel.
     NoParcel,
-    /// Something rests on the face the cup is on (less than 97 % of that
-    /// face seen from straight above).
+    /// Something rests on the parcel: less than 97 % of the face the cup is
+    /// on, or of another face within 60° of up, seen from straight above.
     Covered,
     /// A ray along the approach through the cup's centre or rim misses the parcel.
     Missed,
@@ -276,20 +283,19 @@ pub struct JudgeView<'a> {
 }
 
 impl JudgeView<'_> {
-    /// Share of the face with outward normal `face_normal` (object frame) of
-    /// object `index` that the judge camera sees: of the pixels where, alone,
-    /// the object shows that face, those where it is not hidden by another.
-    /// 0.0 when the camera does not see the face at all.
+    /// Share of the flat face with outward normal `face_normal` (object
+    /// frame, as [`Shape::ray_hit`] reports it: a cuboid's ±axes) of object
+    /// `index` that the judge camera sees: of the pixels where, alone, the
+    /// object shows that face, those where it is not hidden by another.
+    /// `None` when the camera does not see the face at all.
     pub fn face_visible_fraction(
         &self,
         index: usize,
         shape: &Shape,
         world_T_object: &Isometry3<f64>,
         face_normal: &Vector3<f64>,
-    ) -> f64 {
-        let Some(mask) = self.rendering.full_masks.get(index) else {
-            return 0.0;
-        };
+    ) -> Option<f64> {
+        let mask = self.rendering.full_masks.get(index)?;
         let object_T_camera = world_T_object.inverse() * self.world_T_camera;
         let origin = Point3::from(object_T_camera.translation.vector);
         let w = self.rendering.width;
@@ -305,19 +311,18 @@ impl JudgeView<'_> {
                 seen += usize::from(self.rendering.instance[p as usize] == id);
             }
         }
-        if on_face == 0 {
-            0.0
-        } else {
-            seen as f64 / on_face as f64
-        }
+        (on_face > 0).then(|| seen as f64 / on_face as f64)
     }
 }
 
 /// Judges a pick on the ground truth: the index (into `objects`) of the
 /// parcel picked, or why the pick fails. `instance_at_pixel` is the id
 /// (index + 1, 0 = table) the robot's camera sees at the suction point.
-/// Only the face under the cup has to be free: a neighbour leaning on the
-/// parcel's side does not hold it down.
+/// The face under the cup, and every other face within
+/// [`UPWARD_FACE_MAX_TILT_DEG`] of up that the judge sees, must be free
+/// ([`TOP_VISIBLE_FRACTION`]): nothing lies on the parcel. A neighbour
+/// leaning on a steeper side does not hold it down. A centre ray that
+/// misses the parcel is `Missed` before anything else is judged.
 pub fn judge_pick(
     objects: &[(usize, Shape, Isometry3<f64>)],
     instance_at_pixel: u16,
@@ -339,10 +344,23 @@ pub fn judge_pick(
     let centre = shape
         .ray_hit(&(p - d * standoff), &d)
         .ok_or(PickFailure::Missed)?;
-    if judge.face_visible_fraction(idx, shape, world_T_object, &centre.normal)
-        < TOP_VISIBLE_FRACTION
-    {
-        return Err(PickFailure::Covered);
+    let min_up = UPWARD_FACE_MAX_TILT_DEG.to_radians().cos();
+    let upward = [
+        Vector3::x(),
+        -Vector3::x(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::z(),
+    ]
+    .into_iter()
+    .filter(|n| matches!(shape, Shape::Cuboid { .. }) && (world_T_object.rotation * n).z >= min_up);
+    for n in std::iter::once(centre.normal).chain(upward) {
+        let seen = judge.face_visible_fraction(idx, shape, world_T_object, &n);
+        if seen.is_some_and(|f| f < TOP_VISIBLE_FRACTION) || (n == centre.normal && seen.is_none())
+        {
+            return Err(PickFailure::Covered);
+        }
     }
     for i in 0..FOOTPRINT_SAMPLES {
         let a = std::f64::consts::TAU * i as f64 / FOOTPRINT_SAMPLES as f64;
@@ -698,7 +716,7 @@ pub fn format_table(r: &ClearingReport) -> String {
         f.no_parcel
     ));
     s.push_str(&format!(
-        "picks of a parcel something leans on (its grasped face free): {}\n",
+        "picks of a parcel something leans on (its faces within 60° of up free): {}\n",
         r.picks_side_occluded
     ));
     s
@@ -707,6 +725,8 @@ pub fn format_table(r: &ClearingReport) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::VisionError;
+    use crate::grasp::parcel::TopplePush;
     use nalgebra::{Translation3, UnitQuaternion};
 
     #[test]
@@ -767,7 +787,7 @@ mod tests {
     fn a_failed_spot_is_retried_once_the_scene_around_it_has_changed() {
         let k = crate::camera::Intrinsics::from_hfov(320, 200, 42.6f64.to_radians());
         let then = vec![1.2f32; (k.width * k.height) as usize];
-        let image = |data_m: Vec<f32>| crate::depth::DepthImage {
+        let image = |data_m: Vec<f32>| DepthImage {
             width: k.width,
             height: k.height,
             data_m,
@@ -858,41 +878,95 @@ mod tests {
         );
     }
 
+    /// The clearing cell over the tray as [`run`] sets it up: its overhead
+    /// camera, parcel mode's configuration and the calibration image.
+    struct TrayCell {
+        sensor: Sensor,
+        cfg: ParcelConfig,
+        world_T_camera: Isometry3<f64>,
+        up: Vector3<f64>,
+        rng: ChaCha8Rng,
+        table: DepthImage,
+    }
+
+    impl TrayCell {
+        fn new(seed: u64) -> Self {
+            let sensor = Sensor::zivid().with_width(960);
+            let world_T_camera =
+                look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let table = sensor.observe(
+                &render(&sensor.intrinsics, &world_T_camera, Some(&TRAY), &[]),
+                &mut rng,
+            );
+            Self {
+                cfg: ParcelConfig {
+                    sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+                    ..ParcelConfig::default()
+                },
+                up: world_T_camera.inverse().rotation * Vector3::z(),
+                sensor,
+                world_T_camera,
+                rng,
+                table,
+            }
+        }
+
+        /// What the camera sees of `objects` in the tray.
+        fn image(&mut self, objects: &[RenderObject<'_>]) -> DepthImage {
+            let r = render(
+                &self.sensor.intrinsics,
+                &self.world_T_camera,
+                Some(&TRAY),
+                objects,
+            );
+            self.sensor.observe(&r, &mut self.rng)
+        }
+
+        /// Parcel mode's 4 best grasps in `depth`.
+        fn grasps(&self, depth: &DepthImage) -> Result<Vec<Grasp>, VisionError> {
+            let k = &self.sensor.intrinsics;
+            parcel_grasps(depth, &self.table, k, &self.up, &self.cfg, 4)
+        }
+
+        /// The topple push planned in `depth`.
+        fn push(&self, depth: &DepthImage, avoid: &[Point3<f64>]) -> Option<TopplePush> {
+            let k = &self.sensor.intrinsics;
+            topple_push(
+                depth,
+                &self.table,
+                k,
+                &self.up,
+                &self.cfg,
+                PUSH_TOOL_RADIUS_M,
+                avoid,
+            )
+            .unwrap()
+        }
+    }
+
     /// The rim is part of the table calibration: no suction point on it, and
     /// a parcel standing near it is toppled away from it.
     #[test]
     fn the_rim_gives_no_grasp_and_pushes_keep_clear_of_it() {
-        let sensor = Sensor::zivid().with_width(960);
-        let k = sensor.intrinsics;
-        let cfg = ParcelConfig {
-            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
-            ..ParcelConfig::default()
-        };
-        let world_T_camera = look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
-        let up = world_T_camera.inverse().rotation * Vector3::z();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut image = |objects: &[RenderObject<'_>]| {
-            sensor.observe(&render(&k, &world_T_camera, Some(&TRAY), objects), &mut rng)
-        };
-        let table = image(&[]);
-        let empty = image(&[]);
-        let g = parcel_grasps(&empty, &table, &k, &up, &cfg, 4).unwrap_or_default();
+        let mut cell = TrayCell::new(3);
+        let world_T_camera = cell.world_T_camera;
+        let empty = cell.image(&[]);
+        let g = cell.grasps(&empty).unwrap_or_default();
         assert!(g.iter().all(|g| !g.valid), "{g:?}");
         // A parcel standing on its narrow face 60 mm from the +x rim.
         let h = [0.02, 0.06, 0.06];
         let x = TRAY.inner_length_m / 2.0 - 0.06 - h[0];
         let shape = Shape::Cuboid { half_extents_m: h };
-        let depth = image(&[RenderObject {
+        let depth = cell.image(&[RenderObject {
             shape: &shape,
             world_T_object: Isometry3::translation(x, 0.0, h[2]),
         }]);
-        for g in parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap() {
+        for g in cell.grasps(&depth).unwrap() {
             let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
             assert!((p.x - x).abs() < h[0] + 0.002, "grasp off the parcel: {p}");
         }
-        let push = topple_push(&depth, &table, &k, &up, &cfg, PUSH_TOOL_RADIUS_M, &[])
-            .unwrap()
-            .expect("a push");
+        let push = cell.push(&depth, &[]).expect("a push");
         let dir = world_T_camera.rotation * push.direction;
         let end = world_T_camera * (push.start + push.direction * push.travel_m);
         assert!(dir.x < 0.0, "pushed away from the rim: {dir}");
@@ -900,6 +974,74 @@ mod tests {
             end.x.abs() + PUSH_TOOL_RADIUS_M < TRAY.inner_length_m / 2.0,
             "{end}"
         );
+    }
+
+    /// A long parcel standing on its narrow face along the rim, 47 mm from
+    /// it: the tool fits between them and topples it away from the rim; the
+    /// rim behind the parcel is not in the way of the parcel's front face.
+    #[test]
+    fn a_long_parcel_standing_along_the_rim_is_pushed_away_from_it() {
+        let mut cell = TrayCell::new(5);
+        let world_T_camera = cell.world_T_camera;
+        let h = [0.097, 0.0167, 0.063];
+        let y = -(TRAY.inner_width_m / 2.0 - 0.047 - h[1]);
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let objects = [RenderObject {
+            shape: &shape,
+            world_T_object: Isometry3::translation(-0.13, y, h[2]),
+        }];
+        let depth = cell.image(&objects);
+        let push = cell.push(&depth, &[]).expect("a push");
+        let dir = world_T_camera.rotation * push.direction;
+        let start = world_T_camera * push.start;
+        assert!(dir.y > 0.99, "away from the rim: {dir}");
+        assert!(
+            start.y - PUSH_TOOL_RADIUS_M > -TRAY.inner_width_m / 2.0 && start.y < y - h[1],
+            "the tool comes down between the rim and the parcel: {start}"
+        );
+    }
+
+    /// A parcel 120 mm tall standing 100 mm from the rim, a low one 40 mm
+    /// from its other side: the table outside the tray is no room to fall
+    /// into, so no push sends it towards the rim, not even when the straight
+    /// push the other way has been tried and the free table beyond it is
+    /// shorter than the way to the rim.
+    #[test]
+    fn the_room_to_fall_into_ends_at_the_rim() {
+        let mut cell = TrayCell::new(7);
+        let world_T_camera = cell.world_T_camera;
+        let tall = [0.02, 0.07, 0.06];
+        let x = TRAY.inner_length_m / 2.0 - 0.10 - tall[0];
+        let low = [0.05, 0.07, 0.01];
+        let shapes = [
+            Shape::Cuboid {
+                half_extents_m: tall,
+            },
+            Shape::Cuboid {
+                half_extents_m: low,
+            },
+        ];
+        let objects = [
+            RenderObject {
+                shape: &shapes[0],
+                world_T_object: Isometry3::translation(x, 0.0, tall[2]),
+            },
+            RenderObject {
+                shape: &shapes[1],
+                world_T_object: Isometry3::translation(x - tall[0] - 0.04 - low[0], 0.0, low[2]),
+            },
+        ];
+        let depth = cell.image(&objects);
+        let push = cell.push(&depth, &[]).expect("a push");
+        assert!(
+            (world_T_camera.rotation * push.direction).x < -0.99,
+            "{push:?}"
+        );
+        assert!(push.free_run_m < 0.05, "against the low parcel: {push:?}");
+        if let Some(again) = cell.push(&depth, &[push.start]) {
+            let dir = world_T_camera.rotation * again.direction;
+            assert!(dir.x < 0.0, "towards the rim: {dir} {again:?}");
+        }
     }
 
     /// The judge's camera and its rendering of `objects`.
@@ -958,13 +1100,61 @@ mod tests {
 
     /// A parcel tilted 20° shows one side face from above; a slab over that
     /// side face (a neighbour leaning on it) hides part of its silhouette
-    /// but none of its top face, which the cup then holds.
+    /// but none of its top face, which the cup then holds. Tilted 40°, that
+    /// side is within 60° of up: the slab lies on the parcel.
     #[test]
-    fn a_neighbour_over_a_side_face_does_not_hold_the_parcel_down() {
+    fn a_neighbour_over_a_steep_side_face_does_not_hold_the_parcel_down() {
         let h = [0.08, 0.05, 0.03];
+        for tilt_deg in [20.0f64, 40.0] {
+            let (s, c) = tilt_deg.to_radians().sin_cos();
+            let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt_deg.to_radians());
+            let world_T_parcel = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), tilt);
+            // The edge between the top face and the +y side face, seen from above.
+            let (edge_y, edge_z) = (h[1] * c - h[2] * s, 0.1 + h[1] * s + h[2] * c);
+            let slab = Isometry3::translation(0.0, edge_y + 0.025, edge_z + 0.01);
+            let objects = [
+                (0usize, Shape::Cuboid { half_extents_m: h }, world_T_parcel),
+                (
+                    1usize,
+                    Shape::Cuboid {
+                        half_extents_m: [0.06, 0.02, 0.005],
+                    },
+                    slab,
+                ),
+            ];
+            let (k, t, r) = judged(&objects);
+            assert!(
+                r.visible_fractions()[0] < TOP_VISIBLE_FRACTION,
+                "{tilt_deg}: {:?}",
+                r.visible_fractions()
+            );
+            let judge = JudgeView {
+                k: &k,
+                world_T_camera: &t,
+                rendering: &r,
+            };
+            let face = |n: Vector3<f64>| {
+                judge
+                    .face_visible_fraction(0, &objects[0].1, &world_T_parcel, &n)
+                    .expect("seen")
+            };
+            assert!((face(Vector3::z()) - 1.0).abs() < 1e-9, "{tilt_deg}");
+            assert!(face(Vector3::y()) < 0.9, "{tilt_deg}");
+            let top_normal = tilt * Vector3::z();
+            let centre = world_T_parcel * Point3::new(0.0, 0.0, h[2]);
+            assert_eq!(
+                judge_pick(&objects, 1, &judge, &centre, &-top_normal, 0.015),
+                if tilt_deg < 30.0 {
+                    Ok(0)
+                } else {
+                    Err(PickFailure::Covered)
+                },
+                "{tilt_deg}"
+            );
+        }
+        // Tilted 20°, the slab moved over the top face's edge covers the face.
         let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians());
         let world_T_parcel = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), tilt);
-        let slab = Isometry3::translation(0.0, 0.06, 0.15);
         let objects = [
             (0usize, Shape::Cuboid { half_extents_m: h }, world_T_parcel),
             (
@@ -972,47 +1162,18 @@ mod tests {
                 Shape::Cuboid {
                     half_extents_m: [0.06, 0.02, 0.005],
                 },
-                slab,
+                Isometry3::translation(0.0, 0.03, 0.16),
             ),
         ];
         let (k, t, r) = judged(&objects);
-        assert!(
-            r.visible_fractions()[0] < TOP_VISIBLE_FRACTION,
-            "{:?}",
-            r.visible_fractions()
-        );
         let judge = JudgeView {
             k: &k,
             world_T_camera: &t,
             rendering: &r,
         };
-        let top_normal = tilt * Vector3::z();
         let centre = world_T_parcel * Point3::new(0.0, 0.0, h[2]);
-        assert!(
-            (judge.face_visible_fraction(0, &objects[0].1, &world_T_parcel, &Vector3::z()) - 1.0)
-                .abs()
-                < 1e-9
-        );
-        assert!(
-            judge.face_visible_fraction(0, &objects[0].1, &world_T_parcel, &Vector3::y()) < 0.9
-        );
         assert_eq!(
-            judge_pick(&objects, 1, &judge, &centre, &-top_normal, 0.015),
-            Ok(0)
-        );
-        // The slab moved over the top face's edge covers the face.
-        let objects = [
-            objects[0],
-            (1, objects[1].1, Isometry3::translation(0.0, 0.03, 0.16)),
-        ];
-        let (k, t, r) = judged(&objects);
-        let judge = JudgeView {
-            k: &k,
-            world_T_camera: &t,
-            rendering: &r,
-        };
-        assert_eq!(
-            judge_pick(&objects, 1, &judge, &centre, &-top_normal, 0.015),
+            judge_pick(&objects, 1, &judge, &centre, &-(tilt * Vector3::z()), 0.015),
             Err(PickFailure::Covered)
         );
     }

@@ -506,8 +506,10 @@ pub struct TopplePush {
     pub top_length_m: f64,
     /// Free table beyond the parcel in the push direction, metres (at most 0.25 m).
     pub free_run_m: f64,
-    /// Free table between the parcel and the edge of the view in the push
-    /// direction, gaps beyond neighbours included, metres (0.7 m: further).
+    /// Free table in the push direction between the parcel and the first of
+    /// the point where its top would leave the camera's view and fixed
+    /// structure (a tray's rim), gaps beyond neighbours included, metres;
+    /// 0.7 m when neither lies within 0.7 m, however crowded the way.
     pub room_m: f64,
     /// Pixel of the top face's centre.
     pub pixel: [f64; 2],
@@ -515,7 +517,7 @@ pub struct TopplePush {
 
 /// One candidate push direction of a parcel.
 struct PushChoice {
-    /// Preference: free run and room (each up to what the parcel needs) and a bias inwards.
+    /// Preference: free run (up to what the parcel needs) and a bias inwards.
     key: f64,
     /// Horizontal unit direction, camera frame.
     dir: Vector3<f64>,
@@ -556,6 +558,9 @@ pub fn principal_axis_2d(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
 /// axes of its pixels; the push goes along the short axis, to the side with
 /// more free table before the image border or another parcel, from a start
 /// where the tool (radius `tool_radius_m`) comes down clear of everything.
+/// A side with less room ([`TopplePush::room_m`]) than the parcel's height
+/// and a margin is not pushed towards: the parcel, or the neighbours it
+/// falls against, would be shoved out of the view or against a rim.
 /// Pushes that would start within [`AVOID_RADIUS_M`] of a point in `avoid`
 /// (camera frame: the starts of pushes that did not help) are left out.
 /// `None` when no parcel is visible or none stands taller than its top is wide.
@@ -629,22 +634,31 @@ pub fn topple_push(
             })
         })
         .collect();
-    // Whether a body reaching `half_width` to either side of `from` and down
-    // to `low_h` above the table would meet fixed structure when it moves
-    // along `dir` (horizontal) for `travel` metres: the tool, or the parcel
-    // it pushes, which the tool must not squeeze against a rim.
-    let sweep_blocked =
-        |from: &Point3<f64>, dir: &Vector3<f64>, travel: f64, half_width: f64, low_h: f64| {
-            fixed.iter().any(|(v, p)| {
-                if *v < low_h - TOOL_CLEARANCE_M {
-                    return false;
-                }
-                let rel = p - from;
-                let rel = rel - up * rel.dot(&up);
-                let t = rel.dot(dir).clamp(0.0, travel);
-                (rel - dir * t).norm() < half_width + TOOL_CLEARANCE_M
-            })
-        };
+    // Whether a body reaching down to `low_h` above the table would meet
+    // fixed structure when it moves along `dir` (horizontal) for `travel`
+    // metres: a segment across `dir`, `half_width` to either side of `from`,
+    // thickened by `radius` — the tool (a disc: no width), or the front face
+    // of the parcel it pushes (no thickness), which the tool must not
+    // squeeze against a rim. What lies behind `from` is not in the way.
+    let sweep_blocked = |from: &Point3<f64>,
+                         dir: &Vector3<f64>,
+                         travel: f64,
+                         half_width: f64,
+                         radius: f64,
+                         low_h: f64| {
+        let side = up.cross(dir);
+        fixed.iter().any(|(v, p)| {
+            if *v < low_h - TOOL_CLEARANCE_M {
+                return false;
+            }
+            let rel = p - from;
+            let along = rel.dot(dir);
+            let across = rel.dot(&side).abs();
+            let da = (-along).max(along - travel).max(0.0);
+            let db = (across - half_width).max(0.0);
+            da.hypot(db) < radius + TOOL_CLEARANCE_M
+        })
+    };
     // Whether anything seen in the depth image lies inside the vertical
     // column the tool sweeps when it comes down to `tip` (camera frame),
     // higher than `OBSTACLE_HEIGHT_M` under the tip.
@@ -788,19 +802,21 @@ pub fn topple_push(
                         &start,
                         &dir,
                         TOOL_GAP_M + back + front + PUSH_OVERSHOOT_M,
+                        0.0,
                         tool_radius_m,
                         contact_h,
                     )
-                    || sweep_blocked(&front_at, &dir, PUSH_OVERSHOOT_M, half_width, 0.0)
+                    || sweep_blocked(&front_at, &dir, PUSH_OVERSHOOT_M, half_width, 0.0, 0.0)
                 {
                     continue;
                 }
                 // Free table beyond the face in the push direction, at table
                 // level, up to the first thing standing on it; and the room
-                // the push has before the edge of the view: the free table
-                // between there and the edge, into which a neighbour the
-                // parcel falls against is shoved (a chain of them), counted
-                // where the parcel's top would still be in view.
+                // the push has before the edge of the view or fixed
+                // structure: the free table between there and the edge,
+                // into which a neighbour the parcel falls against is shoved
+                // (a chain of them), counted where the parcel's top would
+                // still be in view.
                 let base = centre - up * centre_h;
                 let (mut free, mut room) = (0.0, 0.0);
                 let mut met_neighbour = false;
@@ -814,6 +830,8 @@ pub fn topple_push(
                     };
                     reached_edge |= k.pixel_of(&(q + up * top)).is_none();
                     let i = (r * w + c) as usize;
+                    // Nothing is shoved past fixed structure (a tray's rim).
+                    reached_edge |= fixed_at(i) > 0.0;
                     // Something standing on the table there, unless it is
                     // this parcel's own side seen in perspective.
                     let occupied = seg.labels[i] != si as u32
@@ -834,20 +852,20 @@ pub fn topple_push(
                 if !reached_edge {
                     room = MAX_ROOM_RUN_M;
                 }
-                // Enough free table for the parcel to fall on (its height and
-                // a margin), or else room for what it falls against to move
-                // into, is what counts; among sides with both, the one
-                // towards the optical axis, away from the edge of the view.
-                let need = top + FALL_MARGIN_M;
                 // Not where the parcel, or what it falls against, would be
-                // shoved out of the view, where the robot could not pick it.
+                // shoved out of the view (or against a rim), with less room
+                // than the parcel needs to fall on: its height and a margin.
+                let need = top + FALL_MARGIN_M;
                 if room < need {
                     continue;
                 }
+                // Of the other sides, the one with more free table (up to
+                // what the parcel needs); within about 1 cm, the one towards
+                // the optical axis, away from the edge of the view.
                 let inward = -(centre.coords - up * centre.coords.dot(&up))
                     .try_normalize(1e-9)
                     .map_or(0.0, |c| c.dot(&dir));
-                let key = free.min(need) + room.min(need) + 0.01 * inward;
+                let key = free.min(need) + 0.01 * inward;
                 if choice.as_ref().is_none_or(|c| key > c.key) {
                     choice = Some(PushChoice {
                         key,
@@ -1090,15 +1108,6 @@ mod tests {
         );
         assert!(push.free_run_m < 0.03, "{push:?}");
         assert!(push.room_m >= 0.13, "{push:?}");
-        // Without the low box the only push with room is the same one.
-        let (k, world_T_camera, depth, table) = frame(&[standing]);
-        let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[])
-            .unwrap()
-            .expect("a push");
-        assert!(
-            (world_T_camera.rotation * push.direction).x < -0.99,
-            "{push:?}"
-        );
     }
 
     #[test]
