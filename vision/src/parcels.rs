@@ -295,23 +295,48 @@ impl JudgeView<'_> {
         world_T_object: &Isometry3<f64>,
         face_normal: &Vector3<f64>,
     ) -> Option<f64> {
-        let mask = self.rendering.full_masks.get(index)?;
+        self.face_visibility(index, shape, world_T_object)
+            .into_iter()
+            .find(|(n, _)| (n - face_normal).norm() < 1e-9)
+            .map(|(_, f)| f)
+    }
+
+    /// Every face of object `index` the judge camera sees, one pass over
+    /// its pixels: (outward normal, object frame; share of the face seen,
+    /// as [`Self::face_visible_fraction`]).
+    fn face_visibility(
+        &self,
+        index: usize,
+        shape: &Shape,
+        world_T_object: &Isometry3<f64>,
+    ) -> Vec<(Vector3<f64>, f64)> {
+        let Some(mask) = self.rendering.full_masks.get(index) else {
+            return Vec::new();
+        };
         let object_T_camera = world_T_object.inverse() * self.world_T_camera;
         let origin = Point3::from(object_T_camera.translation.vector);
         let w = self.rendering.width;
         let id = index as u16 + 1;
-        let (mut on_face, mut seen) = (0usize, 0usize);
+        // Per face seen: normal, pixels showing it alone, of those not hidden.
+        let mut faces: Vec<(Vector3<f64>, usize, usize)> = Vec::new();
         for &p in mask {
             let d = object_T_camera.rotation * self.k.ray(p % w, p / w);
-            if shape
-                .ray_hit(&origin, &d)
-                .is_some_and(|h| (h.normal - face_normal).norm() < 1e-9)
-            {
-                on_face += 1;
-                seen += usize::from(self.rendering.instance[p as usize] == id);
+            let Some(hit) = shape.ray_hit(&origin, &d) else {
+                continue;
+            };
+            let seen = usize::from(self.rendering.instance[p as usize] == id);
+            match faces.iter_mut().find(|f| (f.0 - hit.normal).norm() < 1e-9) {
+                Some(f) => {
+                    f.1 += 1;
+                    f.2 += seen;
+                }
+                None => faces.push((hit.normal, 1, seen)),
             }
         }
-        (on_face > 0).then(|| seen as f64 / on_face as f64)
+        faces
+            .into_iter()
+            .map(|(n, on_face, seen)| (n, seen as f64 / on_face as f64))
+            .collect()
     }
 }
 
@@ -344,23 +369,19 @@ pub fn judge_pick(
     let centre = shape
         .ray_hit(&(p - d * standoff), &d)
         .ok_or(PickFailure::Missed)?;
+    // The grasped face, and every flat face within the tilt limit of up.
     let min_up = UPWARD_FACE_MAX_TILT_DEG.to_radians().cos();
-    let upward = [
-        Vector3::x(),
-        -Vector3::x(),
-        Vector3::y(),
-        -Vector3::y(),
-        Vector3::z(),
-        -Vector3::z(),
-    ]
-    .into_iter()
-    .filter(|n| matches!(shape, Shape::Cuboid { .. }) && (world_T_object.rotation * n).z >= min_up);
-    for n in std::iter::once(centre.normal).chain(upward) {
-        let seen = judge.face_visible_fraction(idx, shape, world_T_object, &n);
-        if seen.is_some_and(|f| f < TOP_VISIBLE_FRACTION) || (n == centre.normal && seen.is_none())
-        {
-            return Err(PickFailure::Covered);
-        }
+    let faces = judge.face_visibility(idx, shape, world_T_object);
+    let is_grasped = |n: &Vector3<f64>| (n - centre.normal).norm() < 1e-9;
+    let grasped_free = faces
+        .iter()
+        .any(|(n, f)| is_grasped(n) && *f >= TOP_VISIBLE_FRACTION);
+    let upward_covered = matches!(shape, Shape::Cuboid { .. })
+        && faces
+            .iter()
+            .any(|(n, f)| (world_T_object.rotation * n).z >= min_up && *f < TOP_VISIBLE_FRACTION);
+    if !grasped_free || upward_covered {
+        return Err(PickFailure::Covered);
     }
     for i in 0..FOOTPRINT_SAMPLES {
         let a = std::f64::consts::TAU * i as f64 / FOOTPRINT_SAMPLES as f64;

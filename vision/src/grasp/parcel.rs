@@ -847,6 +847,10 @@ pub fn topple_push(
                             free += RUN_STEP_M;
                         }
                     }
+                    if reached_edge && (met_neighbour || free >= MAX_FREE_RUN_M) {
+                        // Neither figure can grow any more.
+                        break;
+                    }
                     d += RUN_STEP_M;
                 }
                 if !reached_edge {
