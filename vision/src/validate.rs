@@ -127,6 +127,21 @@ pub struct ClassReport {
     pub valid_grasps_where_exposed_pct: f64,
 }
 
+/// The seed's Statement 2 ("at least one valid grasp is found in more than
+/// 99 % of scenes"): the estimator run once per scene for any class, as a
+/// robot that picks whatever lies on top would run it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AnyClassReport {
+    /// Scenes with at least one bottle or can (all of them).
+    pub scenes: usize,
+    /// Scenes in which the run found a valid grasp.
+    pub valid: usize,
+    /// `valid / scenes`, %.
+    pub valid_grasps_pct: f64,
+    /// Valid grasps whose nearest object has the inferred class.
+    pub classified_correctly: usize,
+}
+
 /// The whole validation result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ValidationReport {
@@ -134,6 +149,8 @@ pub struct ValidationReport {
     pub bottle: ClassReport,
     /// Can figures.
     pub can: ClassReport,
+    /// One run per scene for any class (the seed's Statement 2).
+    pub any_class: AnyClassReport,
     /// Scenes generated.
     pub scenes: usize,
     /// Seed of the scene set.
@@ -212,6 +229,7 @@ pub fn run(
     let mut correct = [0usize; 2];
     let mut exposed_runs = [0usize; 2];
     let mut valid_exposed = [0usize; 2];
+    let (mut any_scenes, mut any_valid, mut any_correct) = (0usize, 0usize, 0usize);
     for i in 0..scenes {
         let preset = Preset::Mix {
             max_objects: PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
@@ -229,6 +247,21 @@ pub fn run(
             up_camera,
             detections: None,
         };
+        let nearest_to = |g: &crate::grasp::Grasp| {
+            let gp = g.camera_T_grasp.translation.vector;
+            view.annotations.iter().min_by(|a, b| {
+                let da = (a.camera_T_object.translation.vector - gp).norm();
+                let db = (b.camera_T_object.translation.vector - gp).norm();
+                da.total_cmp(&db)
+            })
+        };
+        if !scene.objects.is_empty() {
+            any_scenes += 1;
+            if let Some(g) = estimate(&frame, cfg, None, 1).first().filter(|g| g.valid) {
+                any_valid += 1;
+                any_correct += usize::from(nearest_to(g).is_some_and(|a| a.class == g.class));
+            }
+        }
         for (ci, class) in classes.iter().enumerate() {
             if !scene.objects.iter().any(|o| o.class == *class) {
                 continue;
@@ -245,16 +278,7 @@ pub fn run(
             };
             valid[ci] += 1;
             valid_exposed[ci] += usize::from(is_exposed);
-            let gp = g.camera_T_grasp.translation.vector;
-            let nearest = view
-                .annotations
-                .iter()
-                .min_by(|a, b| {
-                    let da = (a.camera_T_object.translation.vector - gp).norm();
-                    let db = (b.camera_T_object.translation.vector - gp).norm();
-                    da.total_cmp(&db)
-                })
-                .expect("the class is present");
+            let nearest = nearest_to(g).expect("the class is present");
             if nearest.class != g.class {
                 continue;
             }
@@ -295,6 +319,12 @@ pub fn run(
     ValidationReport {
         bottle: report(0),
         can: report(1),
+        any_class: AnyClassReport {
+            scenes: any_scenes,
+            valid: any_valid,
+            valid_grasps_pct: 100.0 * any_valid as f64 / any_scenes.max(1) as f64,
+            classified_correctly: any_correct,
+        },
         scenes,
         seed,
     }
@@ -353,6 +383,11 @@ pub fn format_table(r: &ValidationReport) -> String {
             c.valid_grasps_where_exposed_pct
         ));
     }
+    let a = &r.any_class;
+    s.push_str(&format!(
+        "any class, one run per scene: a valid grasp in {} of {} scenes ({:.2} %; seed's Statement 2: > 99 %), {} classified correctly\n",
+        a.valid, a.scenes, a.valid_grasps_pct, a.classified_correctly
+    ));
     s
 }
 
@@ -423,8 +458,13 @@ mod tests {
             assert!(c.valid_where_exposed <= c.valid.min(c.runs_with_exposed_object));
             assert!(c.runs_with_exposed_object >= c.runs / 2, "{c:?}");
         }
+        let a = &r.any_class;
+        assert_eq!(a.scenes, 12, "{a:?}");
+        assert!(a.valid >= r.bottle.valid.max(r.can.valid), "{a:?}");
+        assert_eq!(a.classified_correctly, a.valid, "{a:?}");
         let table = format_table(&r);
         assert!(table.contains("runs with an exposed can"), "{table}");
+        assert!(table.contains("any class, one run per scene"), "{table}");
     }
 
     /// A flat, fully visible can is exposed; a covered one, one on its
