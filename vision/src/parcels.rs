@@ -1065,6 +1065,85 @@ mod tests {
         }
     }
 
+    /// A thin parcel leaning on the rim, its broad face 68° from up: parcel
+    /// mode offers that face, approached along its normal, and the judge
+    /// lets the pick through; under the 60° limit of bin picking it has no
+    /// suction point at all.
+    #[test]
+    fn a_parcel_leaning_on_the_rim_is_picked_from_its_broad_face() {
+        let mut cell = TrayCell::new(9);
+        let world_T_camera = cell.world_T_camera;
+        let h = [0.07, 0.05, 0.015];
+        let tilt = 68f64.to_radians();
+        let rotation = UnitQuaternion::from_euler_angles(tilt, 0.0, 0.0);
+        // Resting on the floor, its upper edge against the +y rim.
+        let corners: Vec<Vector3<f64>> = (0..8)
+            .map(|i| {
+                let s = |bit: usize, v: f64| if i & bit == 0 { -v } else { v };
+                rotation * Vector3::new(s(1, h[0]), s(2, h[1]), s(4, h[2]))
+            })
+            .collect();
+        let z = -corners.iter().map(|c| c.z).fold(f64::INFINITY, f64::min);
+        let y = TRAY.inner_width_m / 2.0
+            - 0.001
+            - corners
+                .iter()
+                .map(|c| c.y)
+                .fold(f64::NEG_INFINITY, f64::max);
+        let pose = Isometry3::from_parts(Translation3::new(0.1, y, z), rotation);
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let depth = cell.image(&[RenderObject {
+            shape: &shape,
+            world_T_object: pose,
+        }]);
+        let normal = rotation * Vector3::z();
+        let grasps = cell.grasps(&depth).unwrap();
+        // Its own narrow face rises above the broad face along one side, so
+        // parcel mode offers the broad face as looking covered; with no push
+        // that fits between the parcel and the rim, that is what the robot
+        // tries (the run's last resort).
+        assert!(cell.push(&depth, &[]).is_none());
+        let g = grasps
+            .iter()
+            .find(|g| g.valid || g.reason == Some(InvalidReason::Covered))
+            .expect("a suction point");
+        let approach = world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
+        assert!(
+            approach.dot(&-normal) > 5f64.to_radians().cos(),
+            "along the broad face's normal: {approach} {normal}"
+        );
+        let (judge_k, judge_T) = judge_camera(&cell.sensor.intrinsics);
+        let judged = render(
+            &judge_k,
+            &judge_T,
+            Some(&TRAY),
+            &[RenderObject {
+                shape: &shape,
+                world_T_object: pose,
+            }],
+        );
+        let judge = JudgeView {
+            k: &judge_k,
+            world_T_camera: &judge_T,
+            rendering: &judged,
+        };
+        let world_p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+        let objects = [(0usize, shape, pose)];
+        assert_eq!(
+            judge_pick(
+                &objects,
+                1,
+                &judge,
+                &world_p,
+                &approach,
+                cell.cfg.cup_radius_m
+            ),
+            Ok(0)
+        );
+        cell.cfg.max_tilt_rad = 60f64.to_radians();
+        assert!(cell.grasps(&depth).unwrap().is_empty());
+    }
+
     /// The judge's camera and its rendering of `objects`.
     fn judged(
         objects: &[(usize, Shape, Isometry3<f64>)],

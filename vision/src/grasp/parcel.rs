@@ -24,9 +24,11 @@ pub struct ParcelConfig {
     pub cup_radius_m: f64,
     /// Largest RMS deviation from a plane under the cup, metres.
     pub max_patch_rms_m: f64,
-    /// Largest tilt of the patch normal from vertical, radians (the default,
-    /// 60°, is the suction approach limit of bin picking,
-    /// [`EstimatorConfig`](crate::grasp::EstimatorConfig)'s `max_tilt_rad`).
+    /// Largest tilt of the patch normal from vertical, radians. The default,
+    /// 75°, is steeper than the 60° of bin picking
+    /// ([`EstimatorConfig`](crate::grasp::EstimatorConfig)'s `max_tilt_rad`):
+    /// a parcel leaning on a tray's rim shows its broad face at 60–75°, and
+    /// the approach check still has to clear the rim and the neighbours.
     pub max_tilt_rad: f64,
     /// Expected depth noise σ at 1 m, metres.
     pub sigma_at_1m_m: f64,
@@ -38,7 +40,7 @@ impl Default for ParcelConfig {
             min_height_m: 0.002,
             cup_radius_m: 0.015,
             max_patch_rms_m: 0.0008,
-            max_tilt_rad: 60f64.to_radians(),
+            max_tilt_rad: 75f64.to_radians(),
             sigma_at_1m_m: 60e-6,
         }
     }
