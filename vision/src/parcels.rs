@@ -1144,6 +1144,63 @@ mod tests {
         assert!(cell.grasps(&depth).unwrap().is_empty());
     }
 
+    /// A parcel standing on its long narrow side with a 38 mm wide top: the
+    /// 30 mm cup fits it once part of the border the crease test removes is
+    /// credited (`grasp::parcel::EDGE_CREDIT_PX`), and the judge lets the pick through;
+    /// on a 32 mm top it still does not fit.
+    #[test]
+    fn the_cup_fits_a_narrow_top_face_but_not_a_narrower_one() {
+        let sensor = Sensor::zivid().with_width(960);
+        let k = sensor.intrinsics;
+        let world_T_camera = look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let cfg = ParcelConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..ParcelConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let table = sensor.observe(&render(&k, &world_T_camera, None, &[]), &mut rng);
+        for (half_width_m, fits) in [(0.019, true), (0.016, false)] {
+            let h = [0.075, half_width_m, 0.05];
+            let shape = Shape::Cuboid { half_extents_m: h };
+            let pose = Isometry3::translation(0.05, -0.03, h[2]);
+            let objs = [RenderObject {
+                shape: &shape,
+                world_T_object: pose,
+            }];
+            let depth = sensor.observe(&render(&k, &world_T_camera, None, &objs), &mut rng);
+            let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap();
+            let Some(g) = grasps.iter().find(|g| g.valid) else {
+                assert!(
+                    !fits,
+                    "no suction point on a {} mm top",
+                    2000.0 * half_width_m
+                );
+                continue;
+            };
+            assert!(
+                fits,
+                "a suction point on a {} mm top",
+                2000.0 * half_width_m
+            );
+            let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+            assert!((p.z - 2.0 * h[2]).abs() < 0.003, "{p}");
+            let approach = world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
+            let objects = [(0usize, shape, pose)];
+            let (judge_k, judge_T, r) = judged(&objects);
+            let judge = JudgeView {
+                k: &judge_k,
+                world_T_camera: &judge_T,
+                rendering: &r,
+            };
+            assert_eq!(
+                judge_pick(&objects, 1, &judge, &p, &approach, cfg.cup_radius_m),
+                Ok(0),
+                "{p}"
+            );
+        }
+    }
+
     /// The judge's camera and its rendering of `objects`.
     fn judged(
         objects: &[(usize, Shape, Isometry3<f64>)],

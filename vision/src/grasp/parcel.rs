@@ -328,7 +328,7 @@ pub fn parcel_grasps(
             let edge_px = dist2.get_pixel(c - bx0 + 1, r - by0 + 1)[0].sqrt();
             let z = f64::from(depth.data_m[p as usize]);
             let r_px = cfg.cup_radius_m * k.fx / z;
-            if edge_px < r_px {
+            if edge_px + EDGE_CREDIT_PX < r_px {
                 continue;
             }
             // The patch under the cup.
@@ -426,6 +426,12 @@ pub fn parcel_grasps(
 /// Largest distance from a region's plane of an enclosed pixel that
 /// counts as part of the face, metres.
 const ENCLOSED_ON_FACE_M: f64 = 0.002;
+/// Pixels credited to a suction point's distance from its region's edge:
+/// half of the [`segment::BORDER_EROSION_PX`] the crease test takes off
+/// every border, so the cup's lip stays at least that far inside the face
+/// the segmentation removed (2 px, 2.7 mm at 1.65 m and 960 px) and a
+/// 30 mm cup fits a face about 36 mm wide instead of about 41 mm.
+pub const EDGE_CREDIT_PX: f64 = segment::BORDER_EROSION_PX / 2.0;
 
 /// Marks as inside the pixels of `outside` (255: not in the region, 0: in
 /// it; the region's bounding box with a 1-pixel frame, its first inner pixel
