@@ -1160,44 +1160,44 @@ mod tests {
         };
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let table = sensor.observe(&render(&k, &world_T_camera, None, &[]), &mut rng);
-        for (half_width_m, fits) in [(0.019, true), (0.016, false)] {
-            let h = [0.075, half_width_m, 0.05];
-            let shape = Shape::Cuboid { half_extents_m: h };
-            let pose = Isometry3::translation(0.05, -0.03, h[2]);
-            let objs = [RenderObject {
-                shape: &shape,
-                world_T_object: pose,
-            }];
-            let depth = sensor.observe(&render(&k, &world_T_camera, None, &objs), &mut rng);
-            let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap();
-            let Some(g) = grasps.iter().find(|g| g.valid) else {
-                assert!(
-                    !fits,
-                    "no suction point on a {} mm top",
-                    2000.0 * half_width_m
+        // Three places across the image, so the test does not rest on where
+        // one face falls on the pixel grid and the 3 px sampling stride.
+        for y_m in [-0.03, 0.004, 0.021] {
+            for (half_width_m, fits) in [(0.019, true), (0.016, false)] {
+                let h = [0.075, half_width_m, 0.05];
+                let shape = Shape::Cuboid { half_extents_m: h };
+                let pose = Isometry3::translation(0.05, y_m, h[2]);
+                let objs = [RenderObject {
+                    shape: &shape,
+                    world_T_object: pose,
+                }];
+                let depth = sensor.observe(&render(&k, &world_T_camera, None, &objs), &mut rng);
+                let grasps = parcel_grasps(&depth, &table, &k, &up, &cfg, 4).unwrap();
+                let top_mm = 2000.0 * half_width_m;
+                if !fits {
+                    assert!(grasps.is_empty(), "a suction point on a {top_mm} mm top");
+                    continue;
+                }
+                let g = grasps
+                    .iter()
+                    .find(|g| g.valid)
+                    .unwrap_or_else(|| panic!("no suction point on a {top_mm} mm top at {y_m}"));
+                let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
+                assert!((p.z - 2.0 * h[2]).abs() < 0.003, "{p}");
+                let approach = world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
+                let objects = [(0usize, shape, pose)];
+                let (judge_k, judge_T, r) = judged(&objects);
+                let judge = JudgeView {
+                    k: &judge_k,
+                    world_T_camera: &judge_T,
+                    rendering: &r,
+                };
+                assert_eq!(
+                    judge_pick(&objects, 1, &judge, &p, &approach, cfg.cup_radius_m),
+                    Ok(0),
+                    "{p}"
                 );
-                continue;
-            };
-            assert!(
-                fits,
-                "a suction point on a {} mm top",
-                2000.0 * half_width_m
-            );
-            let p = world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
-            assert!((p.z - 2.0 * h[2]).abs() < 0.003, "{p}");
-            let approach = world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
-            let objects = [(0usize, shape, pose)];
-            let (judge_k, judge_T, r) = judged(&objects);
-            let judge = JudgeView {
-                k: &judge_k,
-                world_T_camera: &judge_T,
-                rendering: &r,
-            };
-            assert_eq!(
-                judge_pick(&objects, 1, &judge, &p, &approach, cfg.cup_radius_m),
-                Ok(0),
-                "{p}"
-            );
+            }
         }
     }
 

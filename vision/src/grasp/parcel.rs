@@ -29,6 +29,7 @@ pub struct ParcelConfig {
     /// ([`EstimatorConfig`](crate::grasp::EstimatorConfig)'s `max_tilt_rad`):
     /// a parcel leaning on a tray's rim shows its broad face at 60–75°, and
     /// the approach check still has to clear the rim and the neighbours.
+    /// It also scales the tilt term of a suction point's score.
     pub max_tilt_rad: f64,
     /// Expected depth noise σ at 1 m, metres.
     pub sigma_at_1m_m: f64,
@@ -428,9 +429,10 @@ pub fn parcel_grasps(
 const ENCLOSED_ON_FACE_M: f64 = 0.002;
 /// Pixels credited to a suction point's distance from its region's edge:
 /// half of the [`segment::BORDER_EROSION_PX`] the crease test takes off
-/// every border, so the cup's lip stays at least that far inside the face
-/// the segmentation removed (2 px, 2.7 mm at 1.65 m and 960 px) and a
-/// 30 mm cup fits a face about 36 mm wide instead of about 41 mm.
+/// every border. The distance transform measures to the centre of the
+/// nearest pixel outside, so the cup's lip still stays about 1.5 px inside
+/// the real face (2 mm at 1.65 m and 960 px), and a 30 mm cup fits a face
+/// about 35 mm wide instead of about 41 mm.
 pub const EDGE_CREDIT_PX: f64 = segment::BORDER_EROSION_PX / 2.0;
 
 /// Marks as inside the pixels of `outside` (255: not in the region, 0: in
