@@ -61,18 +61,13 @@ pub const JUDGE_VIEW_MARGIN: f64 = 1.3;
 /// [`CAMERA_HEIGHT_M`]: straight above the table at [`JUDGE_HEIGHT_M`],
 /// seeing [`JUDGE_VIEW_MARGIN`] times the overhead camera's view of the
 /// table in pixels of [`JUDGE_PIXEL_M`].
-pub fn judge_camera(
-    k: &crate::camera::Intrinsics,
-) -> (crate::camera::Intrinsics, nalgebra::Isometry3<f64>) {
+pub fn judge_camera(k: &Intrinsics) -> (Intrinsics, Isometry3<f64>) {
     let half_width_m = JUDGE_VIEW_MARGIN * CAMERA_HEIGHT_M * f64::from(k.width) / (2.0 * k.fx);
     let half_height_m = JUDGE_VIEW_MARGIN * CAMERA_HEIGHT_M * f64::from(k.height) / (2.0 * k.fy);
     let width = (2.0 * half_width_m / JUDGE_PIXEL_M).ceil() as u32;
     let height = (2.0 * half_height_m / JUDGE_PIXEL_M).ceil() as u32;
-    let judge_k = crate::camera::Intrinsics::from_hfov(
-        width,
-        height,
-        2.0 * (half_width_m / JUDGE_HEIGHT_M).atan(),
-    );
+    let judge_k =
+        Intrinsics::from_hfov(width, height, 2.0 * (half_width_m / JUDGE_HEIGHT_M).atan());
     let judge_T = look_at(&Point3::new(0.0, 0.0, JUDGE_HEIGHT_M), &Point3::origin());
     (judge_k, judge_T)
 }
@@ -122,7 +117,7 @@ struct FailedGrasp {
 fn changed_fraction(
     now: &DepthImage,
     then: &[f32],
-    k: &crate::camera::Intrinsics,
+    k: &Intrinsics,
     camera_p: &Point3<f64>,
     sigma_at_1m_m: f64,
 ) -> f64 {
@@ -737,7 +732,7 @@ pub fn format_table(r: &ClearingReport) -> String {
         f.no_parcel
     ));
     s.push_str(&format!(
-        "picks of a parcel something leans on (its faces within 60° of up free): {}\n",
+        "picks of a parcel something leans on (its faces within {UPWARD_FACE_MAX_TILT_DEG:.0}° of up free): {}\n",
         r.picks_side_occluded
     ));
     s
