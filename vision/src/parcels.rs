@@ -101,12 +101,112 @@ pub const RETRY_CHANGED_FRACTION: f64 = 0.2;
 /// sensor's depth noise there).
 pub const RETRY_CHANGE_M: f32 = 0.005;
 
-/// A grasp that failed, as the robot remembers it.
-struct FailedGrasp {
-    /// Where the cup was, world frame.
+/// A spot the robot remembers: where a grasp failed, or where the tool came
+/// down for a push after which nothing moved there.
+struct Spot {
+    /// Where the cup or the push tool came down, world frame.
     world_p: Point3<f64>,
-    /// The depth image seen after the failure had settled.
+    /// The depth image seen once the scene had settled after it.
     seen: Option<Vec<f32>>,
+}
+
+/// What the robot remembers between its actions, each spot until the scene
+/// around it has changed ([`changed_fraction`] at least
+/// [`RETRY_CHANGED_FRACTION`]): the grasps that failed (it tries elsewhere
+/// first), and the pushes after which nothing moved where the tool came down
+/// (it does not make them again: the parcel there is wedged, and the same
+/// push would only repeat until the robot's actions run out).
+struct Memory {
+    k: Intrinsics,
+    camera_T_world: Isometry3<f64>,
+    sigma_at_1m_m: f64,
+    failed_grasps: Vec<Spot>,
+    futile_pushes: Vec<Spot>,
+    /// The last push's start (camera frame) and the image before it.
+    last_push: Option<(Point3<f64>, Vec<f32>)>,
+}
+
+impl Memory {
+    fn new(k: Intrinsics, camera_T_world: Isometry3<f64>, sigma_at_1m_m: f64) -> Self {
+        Self {
+            k,
+            camera_T_world,
+            sigma_at_1m_m,
+            failed_grasps: Vec::new(),
+            futile_pushes: Vec::new(),
+            last_push: None,
+        }
+    }
+
+    /// Whether the scene in `now` has changed around `world_p` since `then`.
+    fn changed(&self, now: &DepthImage, then: &[f32], world_p: &Point3<f64>) -> bool {
+        changed_fraction(
+            now,
+            then,
+            &self.k,
+            &(self.camera_T_world * world_p),
+            self.sigma_at_1m_m,
+        ) >= RETRY_CHANGED_FRACTION
+    }
+
+    /// A new image of the settled scene: spots where it has changed are
+    /// forgotten, and the last push is remembered if nothing moved where it
+    /// came down.
+    fn look(&mut self, depth: &DepthImage) {
+        let mut failed = std::mem::take(&mut self.failed_grasps);
+        failed.retain_mut(|f| match &f.seen {
+            None => {
+                f.seen = Some(depth.data_m.clone());
+                true
+            }
+            Some(then) => !self.changed(depth, then, &f.world_p),
+        });
+        self.failed_grasps = failed;
+        let mut futile = std::mem::take(&mut self.futile_pushes);
+        futile.retain(|f| {
+            f.seen
+                .as_ref()
+                .is_some_and(|then| !self.changed(depth, then, &f.world_p))
+        });
+        if let Some((start, before)) = self.last_push.take() {
+            let world_p = self.camera_T_world.inverse() * start;
+            if !self.changed(depth, &before, &world_p) {
+                futile.push(Spot {
+                    world_p,
+                    seen: Some(depth.data_m.clone()),
+                });
+            }
+        }
+        self.futile_pushes = futile;
+    }
+
+    /// A grasp with the cup at `world_p` failed.
+    fn grasp_failed(&mut self, world_p: Point3<f64>) {
+        self.failed_grasps.push(Spot {
+            world_p,
+            seen: None,
+        });
+    }
+
+    /// A push is made from `camera_start`, in the scene seen in `before`.
+    fn pushed(&mut self, camera_start: Point3<f64>, before: &DepthImage) {
+        self.last_push = Some((camera_start, before.data_m.clone()));
+    }
+
+    /// Whether a grasp at `world_p` is away from every failed one.
+    fn away_from_failures(&self, world_p: &Point3<f64>) -> bool {
+        self.failed_grasps
+            .iter()
+            .all(|f| (world_p - f.world_p).xy().norm() >= RETRY_RADIUS_M)
+    }
+
+    /// Where the futile pushes started, camera frame.
+    fn futile_pushes(&self) -> Vec<Point3<f64>> {
+        self.futile_pushes
+            .iter()
+            .map(|f| self.camera_T_world * f.world_p)
+            .collect()
+    }
 }
 
 /// Share of the pixels within [`RETRY_CHANGE_RADIUS_M`] of `camera_p` (camera frame)
@@ -474,8 +574,7 @@ pub fn run(
                 .count();
             let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
-            // Where the robot's grasps failed, until the scene there changes.
-            let mut failed_at: Vec<FailedGrasp> = Vec::new();
+            let mut memory = Memory::new(k, camera_T_world, cfg.sigma_at_1m_m);
             // Where the tool came down (camera frame) since the last successful pick.
             let mut pushed_from: Vec<Point3<f64>> = Vec::new();
             let max_actions = 3 * n + 5;
@@ -493,40 +592,19 @@ pub fn run(
                     .collect();
                 let r = render(&k, &world_T_camera, tray, &robjs);
                 let depth = sensor.observe(&r, &mut rng);
-                // What the camera saw after a failed grasp; once the scene
-                // around it has changed (a parcel taken off or pushed away),
-                // the spot is worth trying again.
-                failed_at.retain_mut(|f| match &f.seen {
-                    None => {
-                        f.seen = Some(depth.data_m.clone());
-                        true
-                    }
-                    Some(then) => {
-                        changed_fraction(
-                            &depth,
-                            then,
-                            &k,
-                            &(camera_T_world * f.world_p),
-                            cfg.sigma_at_1m_m,
-                        ) < RETRY_CHANGED_FRACTION
-                    }
-                });
+                memory.look(&depth);
                 let grasps = parcel_grasps(&depth, &table, &k, &up_camera, cfg, GRASP_CANDIDATES)
                     .unwrap_or_default();
                 let world_of =
                     |g: &Grasp| world_T_camera * Point3::from(g.camera_T_grasp.translation.vector);
                 // The vacuum sensor tells the robot a grasp failed: it tries
                 // elsewhere before it tries the same spot again.
-                let away_from_failures = |g: &&Grasp| {
-                    let p = world_of(g);
-                    failed_at
-                        .iter()
-                        .all(|f| (p - f.world_p).xy().norm() >= RETRY_RADIUS_M)
-                };
+                let away_from_failures = |g: &&Grasp| memory.away_from_failures(&world_of(g));
                 let fresh = grasps.iter().filter(|g| g.valid).find(away_from_failures);
                 let push = if fresh.is_none() {
                     // A push that was made since the last pick did not help:
-                    // another one first, the same again only when none is left.
+                    // another one first, the same again only when none is
+                    // left, and never one after which nothing moved.
                     let plan = |avoid: &[Point3<f64>]| {
                         topple_push(
                             &depth,
@@ -540,7 +618,10 @@ pub fn run(
                         .ok()
                         .flatten()
                     };
-                    plan(&pushed_from).or_else(|| plan(&[]))
+                    let futile = memory.futile_pushes();
+                    let made: Vec<Point3<f64>> =
+                        pushed_from.iter().chain(&futile).copied().collect();
+                    plan(&made).or_else(|| plan(&futile))
                 } else {
                     None
                 };
@@ -588,10 +669,7 @@ pub fn run(
                         }
                         Err(why) => {
                             failures.add(why);
-                            failed_at.push(FailedGrasp {
-                                world_p,
-                                seen: None,
-                            });
+                            memory.grasp_failed(world_p);
                             // The cup pressing on a parcel it cannot hold disturbs it.
                             if id > 0 {
                                 let touched = objects[id as usize - 1].0;
@@ -607,6 +685,7 @@ pub fn run(
                 } else if let Some(push) = push {
                     pushes += 1;
                     pushed_from.push(push.start);
+                    memory.pushed(push.start, &depth);
                     let contact = world_T_camera * push.start;
                     let dir = world_T_camera.rotation * push.direction;
                     let above = contact
@@ -742,7 +821,7 @@ pub fn format_table(r: &ClearingReport) -> String {
 mod tests {
     use super::*;
     use crate::error::VisionError;
-    use crate::grasp::parcel::TopplePush;
+    use crate::grasp::parcel::{TopplePush, AVOID_RADIUS_M};
     use nalgebra::{Translation3, UnitQuaternion};
 
     #[test]
@@ -1015,6 +1094,57 @@ mod tests {
             start.y - PUSH_TOOL_RADIUS_M > -TRAY.inner_width_m / 2.0 && start.y < y - h[1],
             "the tool comes down between the rim and the parcel: {start}"
         );
+    }
+
+    /// A push after which nothing moved where the tool came down is not
+    /// planned again, not even as the last push left, until the scene there
+    /// changes; a push that toppled its parcel is not remembered.
+    #[test]
+    fn a_push_that_moved_nothing_is_not_made_again_until_the_scene_changes() {
+        let mut cell = TrayCell::new(9);
+        let k = cell.sensor.intrinsics;
+        let camera_T_world = cell.world_T_camera.inverse();
+        let h = [0.06, 0.02, 0.07];
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let standing = [RenderObject {
+            shape: &shape,
+            world_T_object: Isometry3::translation(0.0, 0.0, h[2]),
+        }];
+        let fallen = [RenderObject {
+            shape: &shape,
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(0.0, 0.09, h[1]),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            ),
+        }];
+        let mut memory = Memory::new(k, camera_T_world, cell.cfg.sigma_at_1m_m);
+        let before = cell.image(&standing);
+        memory.look(&before);
+        let push = cell.push(&before, &[]).expect("a push");
+        // The parcel is wedged: the next image shows it where it stood.
+        memory.pushed(push.start, &before);
+        let after = cell.image(&standing);
+        memory.look(&after);
+        let futile = memory.futile_pushes();
+        assert_eq!(futile.len(), 1);
+        assert!((futile[0] - push.start).norm() < 1e-9);
+        if let Some(other) = cell.push(&after, &futile) {
+            assert!(
+                (other.start - push.start).norm() >= AVOID_RADIUS_M,
+                "{other:?}"
+            );
+        }
+        // Another image of the same scene keeps it remembered.
+        memory.look(&cell.image(&standing));
+        assert_eq!(memory.futile_pushes().len(), 1);
+        // The parcel has fallen over (a neighbour taken away, say): forgotten.
+        memory.look(&cell.image(&fallen));
+        assert!(memory.futile_pushes().is_empty());
+        // A push after which the parcel lies on its side is not futile.
+        let mut memory = Memory::new(k, camera_T_world, cell.cfg.sigma_at_1m_m);
+        memory.pushed(push.start, &before);
+        memory.look(&cell.image(&fallen));
+        assert!(memory.futile_pushes().is_empty());
     }
 
     /// A parcel 120 mm tall standing 100 mm from the rim, a low one 40 mm
