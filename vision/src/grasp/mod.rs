@@ -304,8 +304,10 @@ fn region_points(
 /// Is there a neck surface where the bottle's neck would be beyond axial position `t_end`?
 /// Neck probes (of 9, every 4 mm along the neck) that must find the neck surface.
 const MIN_NECK_PROBES: usize = 5;
-/// Probes that may find a neck-like surface beyond the bottom end.
-const MAX_OTHER_END_PROBES: usize = 1;
+/// The probes beyond the bottom end may find a neck-like surface at most
+/// once for every this many hits at the neck end: a neighbour touching the
+/// bottom end looks like a neck to a few probes, a real neck to nearly all.
+const NECK_HITS_PER_OTHER_END_HIT: usize = 3;
 
 fn neck_evidence(
     frame: &Frame<'_>,
@@ -371,7 +373,7 @@ fn try_bottle(
     let neck_lo = neck_evidence(frame, &c, &a, t0, -1.0, b, tol);
     // A flipped bottle is a 180° error: demand a clear neck at one end only.
     let (more, fewer) = (neck_hi.max(neck_lo), neck_hi.min(neck_lo));
-    if more < MIN_NECK_PROBES || fewer > MAX_OTHER_END_PROBES {
+    if more < MIN_NECK_PROBES || fewer * NECK_HITS_PER_OTHER_END_HIT > more {
         return Err(Refusal::Neck { more, fewer });
     }
     let axis_to_neck = if neck_hi > neck_lo { a } else { -a };
@@ -1187,6 +1189,59 @@ mod tests {
             best.0 < 0.002 && best.1 < 1.0f64.to_radians(),
             "can errors {best:?}"
         );
+    }
+
+    /// A lying bottle with a low box beyond its bottom end, its top where a
+    /// neck would be: a short box shows a neck to a few of the bottom end's
+    /// probes and the bottle is still grasped the right way round; a box as
+    /// long as a neck could be the neck, and the bottle is refused.
+    #[test]
+    fn a_box_beyond_a_bottles_bottom_end_is_told_from_a_neck() {
+        let b = BottleModel::HALF_LITRE;
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4);
+        let bottle = Isometry3::from_parts(Translation3::new(-0.12, 0.05, b.body_radius_m), yaw);
+        let top_m = b.body_radius_m + b.neck_radius_m;
+        // A box from `from_m` to `to_m` beyond the bottom end, along the axis.
+        let with_box = |from_m: f64, to_m: f64| {
+            let half_along = (to_m - from_m) / 2.0;
+            let centre =
+                bottle * Point3::new(0.0, -b.body_length_m / 2.0 - from_m - half_along, 0.0);
+            vec![
+                SceneObject {
+                    class: ObjectClass::Bottle,
+                    shape: Shape::Bottle(b),
+                    world_T_object: bottle,
+                },
+                SceneObject {
+                    class: ObjectClass::Can,
+                    shape: Shape::Cuboid {
+                        half_extents_m: [0.04, half_along, top_m / 2.0],
+                    },
+                    world_T_object: Isometry3::from_parts(
+                        Translation3::new(centre.x, centre.y, top_m / 2.0),
+                        yaw,
+                    ),
+                },
+            ]
+        };
+        let grasp = |objects: &[SceneObject]| {
+            let (view, sensor, walls, cfg) = frame_for(objects, Gripper::SUCTION);
+            let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+            let g = estimate(&frame, &cfg, Some(ObjectClass::Bottle), 1)
+                .first()
+                .copied()
+                .filter(|g| g.valid);
+            (g, view.annotations[0].camera_T_object)
+        };
+        // 9 to 19 mm beyond the end: the probes at 12 and 16 mm find it.
+        let (g, truth) = grasp(&with_box(0.009, 0.019));
+        let g = g.expect("a valid bottle grasp");
+        let reference = bottle_reference(&truth, &g.camera_T_grasp, b.body_radius_m);
+        let da = reference.rotation.angle_to(&g.camera_T_grasp.rotation);
+        assert!(da < 0.5f64.to_radians(), "rotation error {da} rad");
+        // 6 to 44 mm: every probe finds it.
+        let (g, _) = grasp(&with_box(0.006, 0.044));
+        assert!(g.is_none(), "{g:?}");
     }
 
     #[test]
