@@ -10,7 +10,10 @@
 //! bin wall, clutter, approach tilt, or not examined), and a tally of the
 //! reasons. For the can runs without an exposed can it prints how many cans
 //! the scene holds and why none is exposed (all partly covered, or the
-//! visible ones tilted 60–75°, 75–85° or standing on an edge).
+//! visible ones tilted 60–75°, 75–85° or standing on an edge). For every
+//! scene in which the estimator, run once for any class (as
+//! `validate::run` does for the seed's Statement 2), finds no valid grasp,
+//! it lists the scene's objects with their visible fraction and tilt.
 //!
 //! `cargo run --release -p ballista-vision --example exposed_objects -- 1000 [SEED] [-v]`
 //!
@@ -18,7 +21,9 @@
 //! one; `--only 3,17,42` looks at these scene indices only.
 
 use ballista_vision::grasp::collision::BinWalls;
-use ballista_vision::grasp::{explain, EstimatorConfig, Explanation, Frame, RegionOutcome};
+use ballista_vision::grasp::{
+    estimate, explain, EstimatorConfig, Explanation, Frame, RegionOutcome,
+};
 use ballista_vision::scene::objects::ObjectClass;
 use ballista_vision::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor, View};
 use ballista_vision::validate::{exposed, tilt_deg, PRESET_MAX_OBJECTS};
@@ -112,6 +117,8 @@ fn main() {
     let mut hidden_cans: BTreeMap<usize, usize> = BTreeMap::new();
     // Those without a valid grasp: the outcome of the most visible can's main region.
     let mut hidden_why: BTreeMap<String, usize> = BTreeMap::new();
+    // Scenes examined, and those without a valid grasp of any class.
+    let (mut examined, mut without_any) = (0usize, 0usize);
     for i in 0..scenes {
         if only.as_ref().is_some_and(|o| !o.contains(&i)) {
             continue;
@@ -132,6 +139,33 @@ fn main() {
             up_camera: up,
             detections: None,
         };
+        examined += 1;
+        if !estimate(&frame, &cfg, None, 1)
+            .first()
+            .is_some_and(|g| g.valid)
+        {
+            without_any += 1;
+            let objects: Vec<String> = view
+                .annotations
+                .iter()
+                .map(|a| {
+                    format!(
+                        "{} {:.0}%/{:.0}°",
+                        if a.class == ObjectClass::Bottle {
+                            "bottle"
+                        } else {
+                            "can"
+                        },
+                        a.visible_fraction * 100.0,
+                        tilt_deg(a, &up)
+                    )
+                })
+                .collect();
+            println!(
+                "scene {i}: no valid grasp of any class; objects [visible/tilt]: {}",
+                objects.join(", ")
+            );
+        }
         for (ci, class) in [ObjectClass::Bottle, ObjectClass::Can]
             .into_iter()
             .enumerate()
@@ -289,4 +323,5 @@ fn main() {
     for (cans, n) in &hidden_cans {
         println!("    {cans}: {n}");
     }
+    println!("any class: {without_any} of {examined} scenes without a valid grasp");
 }
