@@ -151,11 +151,7 @@ fn main() {
                 .map(|a| {
                     format!(
                         "{} {:.0}%/{:.0}°",
-                        if a.class == ObjectClass::Bottle {
-                            "bottle"
-                        } else {
-                            "can"
-                        },
+                        a.class.name(),
                         a.visible_fraction * 100.0,
                         tilt_deg(a, &up)
                     )

@@ -107,7 +107,7 @@ struct Spot {
     /// Where the cup or the push tool came down, world frame.
     world_p: Point3<f64>,
     /// The depth image seen once the scene had settled after it.
-    seen: Option<Vec<f32>>,
+    seen: Vec<f32>,
 }
 
 /// What the robot remembers between its actions, each spot until the scene
@@ -115,14 +115,19 @@ struct Spot {
 /// [`RETRY_CHANGED_FRACTION`]): the grasps that failed (it tries elsewhere
 /// first), and the pushes after which nothing moved where the tool came down
 /// (it does not make them again: the parcel there is wedged, and the same
-/// push would only repeat until the robot's actions run out).
+/// push would only repeat until the robot's actions run out). Until the next
+/// successful pick it also keeps where the tool came down for every push.
 struct Memory {
     k: Intrinsics,
     camera_T_world: Isometry3<f64>,
     sigma_at_1m_m: f64,
     failed_grasps: Vec<Spot>,
     futile_pushes: Vec<Spot>,
-    /// The last push's start (camera frame) and the image before it.
+    /// Where the tool came down since the last successful pick, camera frame.
+    pushes_since_pick: Vec<Point3<f64>>,
+    /// The last action, not yet seen after: a failed grasp's cup position,
+    /// or a push's start with the image before it (world frame).
+    last_failure: Option<Point3<f64>>,
     last_push: Option<(Point3<f64>, Vec<f32>)>,
 }
 
@@ -134,63 +139,60 @@ impl Memory {
             sigma_at_1m_m,
             failed_grasps: Vec::new(),
             futile_pushes: Vec::new(),
+            pushes_since_pick: Vec::new(),
+            last_failure: None,
             last_push: None,
         }
     }
 
-    /// Whether the scene in `now` has changed around `world_p` since `then`.
-    fn changed(&self, now: &DepthImage, then: &[f32], world_p: &Point3<f64>) -> bool {
-        changed_fraction(
-            now,
-            then,
-            &self.k,
-            &(self.camera_T_world * world_p),
-            self.sigma_at_1m_m,
-        ) >= RETRY_CHANGED_FRACTION
-    }
-
     /// A new image of the settled scene: spots where it has changed are
-    /// forgotten, and the last push is remembered if nothing moved where it
-    /// came down.
+    /// forgotten, a failed grasp is remembered with this image, and the last
+    /// push too if nothing moved where it came down.
     fn look(&mut self, depth: &DepthImage) {
-        let mut failed = std::mem::take(&mut self.failed_grasps);
-        failed.retain_mut(|f| match &f.seen {
-            None => {
-                f.seen = Some(depth.data_m.clone());
-                true
-            }
-            Some(then) => !self.changed(depth, then, &f.world_p),
-        });
-        self.failed_grasps = failed;
-        let mut futile = std::mem::take(&mut self.futile_pushes);
-        futile.retain(|f| {
-            f.seen
-                .as_ref()
-                .is_some_and(|then| !self.changed(depth, then, &f.world_p))
-        });
-        if let Some((start, before)) = self.last_push.take() {
-            let world_p = self.camera_T_world.inverse() * start;
-            if !self.changed(depth, &before, &world_p) {
-                futile.push(Spot {
+        let changed = |then: &[f32], world_p: &Point3<f64>| {
+            changed_fraction(
+                depth,
+                then,
+                &self.k,
+                &(self.camera_T_world * world_p),
+                self.sigma_at_1m_m,
+            ) >= RETRY_CHANGED_FRACTION
+        };
+        self.failed_grasps.retain(|f| !changed(&f.seen, &f.world_p));
+        self.futile_pushes.retain(|f| !changed(&f.seen, &f.world_p));
+        if let Some(world_p) = self.last_failure.take() {
+            self.failed_grasps.push(Spot {
+                world_p,
+                seen: depth.data_m.clone(),
+            });
+        }
+        if let Some((world_p, before)) = self.last_push.take() {
+            if !changed(&before, &world_p) {
+                self.futile_pushes.push(Spot {
                     world_p,
-                    seen: Some(depth.data_m.clone()),
+                    seen: depth.data_m.clone(),
                 });
             }
         }
-        self.futile_pushes = futile;
     }
 
     /// A grasp with the cup at `world_p` failed.
     fn grasp_failed(&mut self, world_p: Point3<f64>) {
-        self.failed_grasps.push(Spot {
-            world_p,
-            seen: None,
-        });
+        self.last_failure = Some(world_p);
+    }
+
+    /// A parcel was picked.
+    fn picked(&mut self) {
+        self.pushes_since_pick.clear();
     }
 
     /// A push is made from `camera_start`, in the scene seen in `before`.
     fn pushed(&mut self, camera_start: Point3<f64>, before: &DepthImage) {
-        self.last_push = Some((camera_start, before.data_m.clone()));
+        self.pushes_since_pick.push(camera_start);
+        self.last_push = Some((
+            self.camera_T_world.inverse() * camera_start,
+            before.data_m.clone(),
+        ));
     }
 
     /// Whether a grasp at `world_p` is away from every failed one.
@@ -206,6 +208,14 @@ impl Memory {
             .iter()
             .map(|f| self.camera_T_world * f.world_p)
             .collect()
+    }
+
+    /// Where the pushes made since the last pick and the futile ones
+    /// started, camera frame.
+    fn pushes_made(&self) -> Vec<Point3<f64>> {
+        let mut made = self.pushes_since_pick.clone();
+        made.extend(self.futile_pushes());
+        made
     }
 }
 
@@ -575,8 +585,6 @@ pub fn run(
             let (mut attempts, mut pushes) = (0usize, 0usize);
             let mut failed_on: Vec<bool> = vec![false; items.len()];
             let mut memory = Memory::new(k, camera_T_world, cfg.sigma_at_1m_m);
-            // Where the tool came down (camera frame) since the last successful pick.
-            let mut pushed_from: Vec<Point3<f64>> = Vec::new();
             let max_actions = 3 * n + 5;
             while !remaining.is_empty() && attempts + pushes < max_actions {
                 let objects: Vec<(usize, Shape, nalgebra::Isometry3<f64>)> = remaining
@@ -618,10 +626,7 @@ pub fn run(
                         .ok()
                         .flatten()
                     };
-                    let futile = memory.futile_pushes();
-                    let made: Vec<Point3<f64>> =
-                        pushed_from.iter().chain(&futile).copied().collect();
-                    plan(&made).or_else(|| plan(&futile))
+                    plan(&memory.pushes_made()).or_else(|| plan(&memory.futile_pushes()))
                 } else {
                     None
                 };
@@ -665,7 +670,7 @@ pub fn run(
                             }
                             pile.remove(index);
                             remaining.retain(|i| *i != index);
-                            pushed_from.clear();
+                            memory.picked();
                         }
                         Err(why) => {
                             failures.add(why);
@@ -684,7 +689,6 @@ pub fn run(
                     }
                 } else if let Some(push) = push {
                     pushes += 1;
-                    pushed_from.push(push.start);
                     memory.pushed(push.start, &depth);
                     let contact = world_T_camera * push.start;
                     let dir = world_T_camera.rotation * push.direction;
