@@ -112,7 +112,9 @@ pub fn fit_cylinder(
     let mut weights: Vec<bool> = vec![true; points.len()];
     for iter in 0..12 {
         let (u, w) = orthonormal_pair(&a);
-        let mut jtj = Matrix4::zeros();
+        // JᵀJ's upper triangle, row by row (mirrored below): the same
+        // products and sums as the full matrix, in 10 entries instead of 16.
+        let mut jtj_upper = [0.0f64; 10];
         let mut jtr = Vector4::zeros();
         for (p, keep) in points.iter().zip(&weights) {
             if !keep {
@@ -133,9 +135,22 @@ pub fn fit_cylinder(
                 -along * qh.dot(&u),
                 -along * qh.dot(&w),
             );
-            jtj += j * j.transpose();
+            let mut k = 0;
+            for row in 0..4 {
+                for col in row..4 {
+                    jtj_upper[k] += j[row] * j[col];
+                    k += 1;
+                }
+            }
             jtr += j * r;
         }
+        let t = jtj_upper;
+        let jtj = Matrix4::new(
+            t[0], t[1], t[2], t[3], //
+            t[1], t[4], t[5], t[6], //
+            t[2], t[5], t[7], t[8], //
+            t[3], t[6], t[8], t[9],
+        );
         let step = jtj.try_inverse()? * (-jtr);
         c += u * step[0] + w * step[1];
         a = (a + u * step[2] + w * step[3]).normalize();

@@ -59,9 +59,9 @@ pub fn crease_ratio(depth: &DepthImage, t: &CreaseThresholds) -> Vec<f32> {
     let mut out = vec![f32::INFINITY; w * h];
     let (inv_narrow, inv_wide) = (1.0 / t.narrow_m, 1.0 / t.wide_m);
     let s = WIDE_STEP;
-    // Branch-free per pixel (so the compiler can vectorise the rows): every
-    // second difference is computed, and a pixel with a missing neighbour
-    // (inverse depth 0) or no depth of its own gets infinity.
+    // A pixel with a missing neighbour (inverse depth 0) or no depth of its
+    // own gets infinity. The few columns and rows the wide test does not
+    // reach take this scalar path; the rest of each row is `crease_row`.
     #[inline(always)]
     fn pair(a: f32, m: f32, b: f32) -> (f32, bool) {
         ((a + b - 2.0 * m).abs(), a > 0.0 && b > 0.0)
@@ -99,18 +99,13 @@ pub fn crease_ratio(depth: &DepthImage, t: &CreaseThresholds) -> Vec<f32> {
             let (ls, rs) = (&row[..n], &row[2 * s..2 * s + n]);
             let (us, ds) = (&up_s[s..s + n], &down_s[s..s + n]);
             let (zr, o) = (&zrow[s..s + n], &mut orow[s..s + n]);
-            for i in 0..n {
-                let m = m_[i];
-                let (ex, okx) = pair(l1[i], m, r1[i]);
-                let (ey, oky) = pair(u1[i], m, d1[i]);
-                let z2 = zr[i] * zr[i];
-                let ratio = ex.max(ey) * z2 * inv_narrow;
-                let (exw, okxw) = pair(ls[i], m, rs[i]);
-                let (eyw, okyw) = pair(us[i], m, ds[i]);
-                let ratio = ratio.max(exw.max(eyw) * z2 * inv_wide);
-                let ok = m > 0.0 && okx && oky && okxw && okyw;
-                o[i] = if ok { ratio } else { f32::INFINITY };
-            }
+            crease_row(
+                [m_, l1, r1, u1, d1, ls, rs, us, ds],
+                zr,
+                o,
+                inv_narrow,
+                inv_wide,
+            );
         } else {
             let last = w.saturating_sub(1);
             for (c, o) in orow.iter_mut().enumerate().take(last).skip(1) {
@@ -122,7 +117,50 @@ pub fn crease_ratio(depth: &DepthImage, t: &CreaseThresholds) -> Vec<f32> {
     out
 }
 
+/// One row of [`crease_ratio`] away from the borders: `n` = [centre, left,
+/// right, up, down at one pixel, then left, right, up, down at
+/// [`WIDE_STEP`]] inverse depths, `z` the depths, `out` the ratios.
+///
+/// Branch-free and on f32 lanes only, so that the compiler vectorises it:
+/// every second difference is computed, and a missing pixel among the nine
+/// (inverse depth 0; the others are finite and positive, so no NaN arises)
+/// makes their minimum 0. A function of its own, with `out` an argument
+/// that cannot overlap the inputs: inline in `crease_ratio`, where it is a
+/// slice of a local buffer, the compiler left the loop scalar.
+#[inline(never)]
+fn crease_row(n: [&[f32]; 9], z: &[f32], out: &mut [f32], inv_narrow: f32, inv_wide: f32) {
+    let len = out.len();
+    let [m_, l1, r1, u1, d1, ls, rs, us, ds] = n.map(|s| &s[..len]);
+    let z = &z[..len];
+    let max = |a: f32, b: f32| if a > b { a } else { b };
+    let min = |a: f32, b: f32| if a < b { a } else { b };
+    for i in 0..len {
+        let m = m_[i];
+        let second = |a: f32, b: f32| (a + b - 2.0 * m).abs();
+        let z2 = z[i] * z[i];
+        let ratio = max(second(l1[i], r1[i]), second(u1[i], d1[i])) * z2 * inv_narrow;
+        let ratio = max(
+            ratio,
+            max(second(ls[i], rs[i]), second(us[i], ds[i])) * z2 * inv_wide,
+        );
+        let near = min(min(l1[i], r1[i]), min(u1[i], d1[i]));
+        let far = min(min(ls[i], rs[i]), min(us[i], ds[i]));
+        out[i] = if min(m, min(near, far)) > 0.0 {
+            ratio
+        } else {
+            f32::INFINITY
+        };
+    }
+}
+
+/// Label, during [`segment`], of a pixel that may still join a region.
+const OPEN: u32 = u32::MAX - 1;
+
 /// Segments `depth`, keeping regions of at least `min_pixels`, optionally only inside `mask`.
+///
+/// A region's pixels are listed in the order of a depth-first fill from its
+/// first pixel in row-major order (neighbours pushed left, right, up, down):
+/// the estimator's strided samples depend on that order.
 pub fn segment(
     depth: &DepthImage,
     max_jump_m: f32,
@@ -134,77 +172,86 @@ pub fn segment(
     let z = &depth.data_m;
     let crease_m = 1.0;
     let crease = crease_ratio(depth, crease);
-    let mut labels = vec![NO_SEGMENT; w * h];
-    // Pixels that may still join a region: valid, off creases (box edges,
-    // flying pixels, hole borders separate regions), inside the mask, not
-    // yet visited.
-    let mut open: Vec<bool> = match mask {
+    // Pixels that may join a region are OPEN: valid, off creases (box
+    // edges, flying pixels, hole borders separate regions), inside the
+    // mask. A fill labels them as it reaches them, so the labels are
+    // written where the fill already is; a region too small is set back to
+    // NO_SEGMENT.
+    let usable = |z: f32, c: f32| {
+        if (z > 0.0) & (c < crease_m) {
+            OPEN
+        } else {
+            NO_SEGMENT
+        }
+    };
+    let mut labels: Vec<u32> = match mask {
         Some(m) => z
             .iter()
             .zip(&crease)
             .zip(m)
-            .map(|((z, c), m)| *z > 0.0 && *c < crease_m && *m)
+            .map(|((z, c), m)| if *m { usable(*z, *c) } else { NO_SEGMENT })
             .collect(),
-        None => z
-            .iter()
-            .zip(&crease)
-            .map(|(z, c)| *z > 0.0 && *c < crease_m)
-            .collect(),
+        None => z.iter().zip(&crease).map(|(z, c)| usable(*z, *c)).collect(),
     };
     let mut segments = Vec::new();
-    let mut stack = Vec::new();
+    // Pixel index and column: the row bounds need only the index, and the
+    // rows of the bounding box follow from the smallest and largest index.
+    let mut stack: Vec<(u32, u32)> = Vec::new();
     // Reused across regions: most are small noise specks that are dropped.
     let mut pixels = Vec::new();
-    for start in 0..w * h {
-        if !open[start] {
+    let n = w * h;
+    for start in 0..n {
+        if labels[start] != OPEN {
             continue;
         }
-        open[start] = false;
-        // Column and row travel with the pixel index (no divisions in the fill).
-        stack.push((start, start % w, start / w));
+        let id = segments.len() as u32;
+        labels[start] = id;
+        // The column travels with the pixel index (no divisions in the fill).
+        stack.push((start as u32, (start % w) as u32));
         pixels.clear();
-        let mut bbox = (u32::MAX, u32::MAX, 0, 0);
+        let (mut x0, mut x1) = (u32::MAX, 0);
+        let (mut i0, mut i1) = (u32::MAX, 0);
         let mut min_depth_m = f32::INFINITY;
-        while let Some((i, x, y)) = stack.pop() {
-            pixels.push(i as u32);
-            let (xu, yu) = (x as u32, y as u32);
-            bbox = (
-                bbox.0.min(xu),
-                bbox.1.min(yu),
-                bbox.2.max(xu),
-                bbox.3.max(yu),
-            );
-            let zi = z[i];
-            min_depth_m = min_depth_m.min(zi);
-            let mut visit = |j: usize, xj: usize, yj: usize| {
-                if open[j] && (z[j] - zi).abs() < max_jump_m {
-                    open[j] = false;
-                    stack.push((j, xj, yj));
+        while let Some((i, x)) = stack.pop() {
+            pixels.push(i);
+            (x0, x1) = (x0.min(x), x1.max(x));
+            (i0, i1) = (i0.min(i), i1.max(i));
+            let iu = i as usize;
+            let zi = z[iu];
+            // No NaN here: every labelled pixel has a positive depth.
+            if zi < min_depth_m {
+                min_depth_m = zi;
+            }
+            let mut reach = |j: usize| {
+                let joins = labels[j] == OPEN && (z[j] - zi).abs() < max_jump_m;
+                if joins {
+                    labels[j] = id;
                 }
+                joins
             };
-            if x > 0 {
-                visit(i - 1, x - 1, y);
+            if x > 0 && reach(iu - 1) {
+                stack.push((i - 1, x - 1));
             }
-            if x + 1 < w {
-                visit(i + 1, x + 1, y);
+            if (x as usize) + 1 < w && reach(iu + 1) {
+                stack.push((i + 1, x + 1));
             }
-            if y > 0 {
-                visit(i - w, x, y - 1);
+            if iu >= w && reach(iu - w) {
+                stack.push((i - w as u32, x));
             }
-            if y + 1 < h {
-                visit(i + w, x, y + 1);
+            if iu + w < n && reach(iu + w) {
+                stack.push((i + w as u32, x));
             }
         }
         if pixels.len() >= min_pixels {
-            let id = segments.len() as u32;
-            for &p in &pixels {
-                labels[p as usize] = id;
-            }
             segments.push(Segment {
                 pixels: pixels.clone(),
                 min_depth_m,
-                bbox,
+                bbox: (x0, i0 / w as u32, x1, i1 / w as u32),
             });
+        } else {
+            for &p in &pixels {
+                labels[p as usize] = NO_SEGMENT;
+            }
         }
     }
     Segmentation { labels, segments }
@@ -283,6 +330,138 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The flood fill before it labelled as it went (test reference).
+    fn segment_reference(
+        depth: &DepthImage,
+        max_jump_m: f32,
+        crease: &CreaseThresholds,
+        min_pixels: usize,
+        mask: Option<&[bool]>,
+    ) -> Segmentation {
+        let (w, h) = (depth.width as usize, depth.height as usize);
+        let z = &depth.data_m;
+        let crease_m = 1.0;
+        let crease = crease_ratio(depth, crease);
+        let mut labels = vec![NO_SEGMENT; w * h];
+        // Pixels that may still join a region: valid, off creases (box edges,
+        // flying pixels, hole borders separate regions), inside the mask, not
+        // yet visited.
+        let mut open: Vec<bool> = match mask {
+            Some(m) => z
+                .iter()
+                .zip(&crease)
+                .zip(m)
+                .map(|((z, c), m)| *z > 0.0 && *c < crease_m && *m)
+                .collect(),
+            None => z
+                .iter()
+                .zip(&crease)
+                .map(|(z, c)| *z > 0.0 && *c < crease_m)
+                .collect(),
+        };
+        let mut segments = Vec::new();
+        let mut stack = Vec::new();
+        // Reused across regions: most are small noise specks that are dropped.
+        let mut pixels = Vec::new();
+        for start in 0..w * h {
+            if !open[start] {
+                continue;
+            }
+            open[start] = false;
+            // Column and row travel with the pixel index (no divisions in the fill).
+            stack.push((start, start % w, start / w));
+            pixels.clear();
+            let mut bbox = (u32::MAX, u32::MAX, 0, 0);
+            let mut min_depth_m = f32::INFINITY;
+            while let Some((i, x, y)) = stack.pop() {
+                pixels.push(i as u32);
+                let (xu, yu) = (x as u32, y as u32);
+                bbox = (
+                    bbox.0.min(xu),
+                    bbox.1.min(yu),
+                    bbox.2.max(xu),
+                    bbox.3.max(yu),
+                );
+                let zi = z[i];
+                min_depth_m = min_depth_m.min(zi);
+                let mut visit = |j: usize, xj: usize, yj: usize| {
+                    if open[j] && (z[j] - zi).abs() < max_jump_m {
+                        open[j] = false;
+                        stack.push((j, xj, yj));
+                    }
+                };
+                if x > 0 {
+                    visit(i - 1, x - 1, y);
+                }
+                if x + 1 < w {
+                    visit(i + 1, x + 1, y);
+                }
+                if y > 0 {
+                    visit(i - w, x, y - 1);
+                }
+                if y + 1 < h {
+                    visit(i + w, x, y + 1);
+                }
+            }
+            if pixels.len() >= min_pixels {
+                let id = segments.len() as u32;
+                for &p in &pixels {
+                    labels[p as usize] = id;
+                }
+                segments.push(Segment {
+                    pixels: pixels.clone(),
+                    min_depth_m,
+                    bbox,
+                });
+            }
+        }
+        Segmentation { labels, segments }
+    }
+
+    /// The fill gives the reference's segmentation: the same labels and the
+    /// same pixels in the same order, on noisy piles with holes, with and
+    /// without a mask, and on tiny images.
+    #[test]
+    fn fill_matches_the_reference() {
+        use crate::scene::{generate_scene, Preset, SceneConfig, Sensor};
+        let same = |d: &DepthImage, jump: f32, t: &CreaseThresholds, mask: Option<&[bool]>| {
+            let a = segment(d, jump, t, 5, mask);
+            let b = segment_reference(d, jump, t, 5, mask);
+            assert_eq!(a.labels, b.labels);
+            assert_eq!(a.segments.len(), b.segments.len());
+            for (x, y) in a.segments.iter().zip(&b.segments) {
+                assert_eq!(x.pixels, y.pixels);
+                assert_eq!(x.bbox, y.bbox);
+                assert_eq!(x.min_depth_m.to_bits(), y.min_depth_m.to_bits());
+            }
+            a.segments.len()
+        };
+        for sensor in [
+            Sensor::realsense().with_width(320),
+            Sensor::zivid().with_width(320),
+        ] {
+            let config = SceneConfig::bin_overhead(Preset::Mix { max_objects: 20 }, sensor);
+            let depth = generate_scene(&config, 5, 0).views[0].depth.clone();
+            let t = default_crease(&sensor.intrinsics, 1.2, 0.001);
+            let jump = default_max_jump_m(&sensor.intrinsics, 1.2, 0.001);
+            assert!(same(&depth, jump, &t, None) > 5);
+            let mask: Vec<bool> = (0..depth.data_m.len()).map(|i| i % 320 < 200).collect();
+            assert!(same(&depth, jump, &t, Some(&mask)) > 3);
+        }
+        let t = CreaseThresholds {
+            narrow_m: 0.01,
+            wide_m: 0.01,
+        };
+        for (w, h) in [(1, 1), (1, 5), (5, 1), (3, 3), (8, 9)] {
+            let d = DepthImage {
+                width: w,
+                height: h,
+                data_m: (0..w * h).map(|i| 1.0 + 0.004 * (i % 3) as f32).collect(),
+            };
+            same(&d, 0.005, &t, None);
+        }
     }
 
     /// The branch-free crease ratio equals the reference bit for bit, on a
