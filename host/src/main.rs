@@ -33,8 +33,44 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", chain_message(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes, `outer: inner: …`, leaving out a cause whose
+/// message the text before it already ends with (typed errors of the
+/// libraries often quote their source, e.g. `path: No such file`).
+fn chain_message(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let m = cause.to_string();
+        if text.ends_with(&m) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&m);
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::chain_message;
+
+    #[test]
+    fn a_cause_quoted_by_the_error_above_it_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let typed = ballista_vision::error::VisionError::io("cam.json", io);
+        let e = anyhow::Error::new(typed).context("reading the camera");
+        assert_eq!(
+            chain_message(&e),
+            "reading the camera: cam.json: No such file"
+        );
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(chain_message(&plain), "outer: inner");
     }
 }

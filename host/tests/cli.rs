@@ -1,5 +1,5 @@
-//! The `ballista` motion subcommands, run as a user would: the built binary,
-//! files in a temporary directory, exit codes and messages.
+//! The `ballista` subcommands, run as a user would: the built binary, files
+//! in a temporary directory, exit codes and messages.
 
 #![allow(clippy::needless_range_loop, non_snake_case)]
 
@@ -362,5 +362,81 @@ fn urdf_chains_work_through_fk_and_numeric_ik() {
     fails_with(
         &["fk", "--urdf", u, "--tip-link", "l4", "--q", q],
         "4 moving joints",
+    );
+}
+
+/// Bad input to the vision subcommands: refused before any work, with the
+/// value or file named, and nothing written.
+#[test]
+fn vision_commands_refuse_bad_arguments_and_write_nothing() {
+    let dir = temp_dir("vision-bad");
+    let out = dir.join("scenes");
+    let out_s = out.to_str().unwrap();
+    fails_with(
+        &[
+            "scenes", "--count", "0", "--preset", "mix10", "--out", out_s,
+        ],
+        "--count 0 must be 1..=",
+    );
+    fails_with(
+        &[
+            "scenes", "--count", "1", "--orbit", "100000", "--out", out_s,
+        ],
+        "--orbit 100000 must be 0..=64",
+    );
+    fails_with(
+        &[
+            "scenes", "--count", "1", "--preset", "mix+5", "--out", out_s,
+        ],
+        "the count is not a number",
+    );
+    assert!(!out.exists(), "nothing may be written");
+    // A folder that already holds files is left alone.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    fails_with(
+        &[
+            "scenes", "--count", "1", "--preset", "mix10", "--sensor", "ideal", "--width", "64",
+            "--out", out_s,
+        ],
+        "not empty",
+    );
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+
+    // `grasp`: a missing camera file is named once, with the OS's reason once.
+    let missing = dir.join("nope.json");
+    let run = ballista(&[
+        "grasp",
+        "--depth",
+        "d.png",
+        "--camera",
+        missing.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
+    assert!(err.contains("nope.json"), "{err}");
+    for (args, needle) in [
+        (vec!["--max", "0"], "--max 0 must be 1..=1000"),
+        (
+            vec!["--table", "t.png", "--detections", "b.json"],
+            "--table (parcel mode) takes no --detections or --class",
+        ),
+        (
+            vec!["--table", "t.png", "--gripper", "parallel"],
+            "--table (parcel mode) is for the suction gripper",
+        ),
+    ] {
+        let mut a = vec!["grasp", "--depth", "d.png", "--camera", "c.json"];
+        a.extend(args);
+        fails_with(&a, needle);
+    }
+    fails_with(
+        &["validate-grasps", "--scenes", "18446744073709551615"],
+        "must be at most 1000000",
+    );
+    fails_with(
+        &["clear-parcels", "--runs", "18446744073709551615"],
+        "--runs 18446744073709551615 must be 1..=10000",
     );
 }

@@ -8,8 +8,16 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Narrowest field of view, per image axis, that [`Intrinsics::validate`] accepts, degrees.
+pub const MIN_FOV_DEG: f64 = 1.0;
+/// Widest field of view, per image axis, that [`Intrinsics::validate`] accepts, degrees.
+pub const MAX_FOV_DEG: f64 = 170.0;
+/// Range of the camera file's `depth_scale_mm` (millimetres per PNG unit).
+pub const DEPTH_SCALE_MM_RANGE: std::ops::RangeInclusive<f64> = 0.001..=100.0;
+
 /// Pinhole intrinsics without distortion (depth images are rectified).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Intrinsics {
     /// Image width in pixels.
     pub width: u32,
@@ -52,10 +60,19 @@ impl Intrinsics {
                 return Err(VisionError::Intrinsics(format!("{name} = {v} must be > 0")));
             }
         }
-        for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
-            if !v.is_finite() {
+        for (name, v, size) in [("cx", self.cx, self.width), ("cy", self.cy, self.height)] {
+            if !v.is_finite() || !(0.0..=f64::from(size)).contains(&v) {
                 return Err(VisionError::Intrinsics(format!(
-                    "{name} = {v} is not finite"
+                    "{name} = {v} must lie in the image, 0..={size} px"
+                )));
+            }
+        }
+        for (name, f, size) in [("fx", self.fx, self.width), ("fy", self.fy, self.height)] {
+            let fov_deg = 2.0 * (f64::from(size) / (2.0 * f)).atan().to_degrees();
+            if !(MIN_FOV_DEG..=MAX_FOV_DEG).contains(&fov_deg) {
+                return Err(VisionError::Intrinsics(format!(
+                    "{name} = {f} px gives a {fov_deg:.3}° field of view over {size} px; \
+                     a depth camera has {MIN_FOV_DEG}–{MAX_FOV_DEG}°"
                 )));
             }
         }
@@ -129,6 +146,7 @@ impl Intrinsics {
 /// `camera_T_bin` places the bin frame: origin at the centre of the inner floor,
 /// z up out of the bin, x along `inner_length_m`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 #[allow(non_snake_case)] // frame names follow the project convention
 pub struct BinGeometry {
     /// Pose of the bin frame in the camera frame.
@@ -145,6 +163,7 @@ pub struct BinGeometry {
 
 /// The camera JSON file read by `ballista grasp` (documented in docs/vision.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 #[allow(non_snake_case)] // frame names follow the project convention
 pub struct CameraInfo {
     /// Pinhole intrinsics.
@@ -167,7 +186,7 @@ impl CameraInfo {
             path: path.into(),
             source,
         })?;
-        info.validate()?;
+        info.validate().map_err(|e| e.in_file(path))?;
         Ok(info)
     }
 
@@ -180,11 +199,16 @@ impl CameraInfo {
     /// Checks intrinsics, depth scale and transforms.
     pub fn validate(&self) -> Result<(), VisionError> {
         self.intrinsics.validate()?;
-        if !self.depth_scale_mm.is_finite() || self.depth_scale_mm <= 0.0 {
-            return Err(VisionError::Intrinsics(format!(
-                "depth_scale_mm = {} must be > 0",
-                self.depth_scale_mm
-            )));
+        if !DEPTH_SCALE_MM_RANGE.contains(&self.depth_scale_mm) {
+            return Err(VisionError::CameraField {
+                name: "depth_scale_mm".into(),
+                reason: format!(
+                    "{} must be {}..={} mm per unit (1 = mm, 0.1 = 0.1 mm)",
+                    self.depth_scale_mm,
+                    DEPTH_SCALE_MM_RANGE.start(),
+                    DEPTH_SCALE_MM_RANGE.end()
+                ),
+            });
         }
         if let Some(p) = &self.base_T_camera {
             p.to_isometry("base_T_camera")?;
@@ -198,7 +222,10 @@ impl CameraInfo {
                 ("bin.wall_thickness_m", b.wall_thickness_m),
             ] {
                 if !v.is_finite() || v <= 0.0 {
-                    return Err(VisionError::Intrinsics(format!("{name} = {v} must be > 0")));
+                    return Err(VisionError::CameraField {
+                        name: name.into(),
+                        reason: format!("{v} must be > 0"),
+                    });
                 }
             }
         }
@@ -211,5 +238,77 @@ impl CameraInfo {
             .as_ref()
             .and_then(|p| p.to_isometry("base_T_camera").ok())
             .unwrap_or_else(Isometry3::identity)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera_json(intrinsics: &str, extra: &str) -> String {
+        format!(r#"{{"intrinsics": {intrinsics}, "depth_scale_mm": 1.0{extra}}}"#)
+    }
+
+    const K: &str = r#"{"width": 640, "height": 480, "fx": 600, "fy": 600, "cx": 320, "cy": 240}"#;
+
+    fn check(text: &str) -> Result<CameraInfo, VisionError> {
+        let info: CameraInfo = serde_json::from_str(text).map_err(|source| VisionError::Json {
+            path: "cam.json".into(),
+            source,
+        })?;
+        info.validate()?;
+        Ok(info)
+    }
+
+    #[test]
+    fn a_plain_camera_file_is_accepted() {
+        assert!(check(&camera_json(K, "")).is_ok());
+    }
+
+    #[test]
+    fn a_principal_point_outside_the_image_or_an_absurd_focal_length_is_refused() {
+        for (k, needle) in [
+            (K.replace("\"cx\": 320", "\"cx\": -1e6"), "cx = -1000000"),
+            (K.replace("\"cy\": 240", "\"cy\": 481"), "cy = 481"),
+            (K.replace("\"fx\": 600", "\"fx\": 1e300"), "field of view"),
+            (K.replace("\"fy\": 600", "\"fy\": 1e-300"), "field of view"),
+        ] {
+            let e = check(&camera_json(&k, "")).unwrap_err().to_string();
+            assert!(e.contains(needle), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_depth_scale_out_of_range_is_refused_by_name() {
+        for scale in ["0", "1e6", "1e-300"] {
+            let text = camera_json(K, "").replace("1.0}", &format!("{scale}}}"));
+            let e = check(&text).unwrap_err().to_string();
+            assert!(e.contains("`depth_scale_mm`"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_misspelt_field_is_refused_not_ignored() {
+        for (extra, field) in [
+            (r#", "Bin": {}"#, "Bin"),
+            (r#", "base_T_Camera": {}"#, "base_T_Camera"),
+        ] {
+            let e = check(&camera_json(K, extra)).unwrap_err().to_string();
+            assert!(e.contains(&format!("unknown field `{field}`")), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_rejected_file_is_named_in_the_error() {
+        let dir = std::env::temp_dir().join(format!("ballista-cam-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("cam.json");
+        std::fs::write(&p, camera_json(&K.replace("\"fx\": 600", "\"fx\": 0"), "")).unwrap();
+        let e = CameraInfo::read(&p).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: invalid intrinsics: fx = 0", p.display())),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -45,18 +45,29 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// Most scenes `scenes` writes and `validate-grasps` generates in one call.
+pub const MAX_SCENES: usize = 1_000_000;
+/// Most orbiting views per pile (every view of a pile is held in memory).
+pub const MAX_ORBIT_VIEWS: usize = 64;
+/// Most grasps `grasp` prints.
+pub const MAX_GRASPS: usize = 1000;
+/// Most runs per scenario of `clear-parcels`.
+pub const MAX_RUNS: usize = 10_000;
+
 /// Subcommands contributed to the `ballista` binary.
 #[derive(Subcommand, Debug)]
 pub enum VisionCommand {
     /// Generate synthetic bin scenes in the BOP dataset layout.
     Scenes {
-        /// Number of scenes.
+        /// Number of scenes, 1..=1000000.
         #[arg(long, default_value_t = 10)]
         count: usize,
         /// Object mix: mix10, mix20, mix50, mix100 (1..=N bottles and cans in a bin) or parcelsN.
         #[arg(long, default_value = "mix20")]
         preset: String,
-        /// Output folder.
+        /// Output folder; it must not exist or be empty. Written in full or
+        /// not at all: the scenes go to a temporary folder beside it, renamed
+        /// to OUT once the last one is written.
         #[arg(long)]
         out: PathBuf,
         /// Depth sensor: zivid, realsense or ideal.
@@ -65,7 +76,7 @@ pub enum VisionCommand {
         /// Image width in pixels (same field of view); default: the sensor's native width.
         #[arg(long)]
         width: Option<u32>,
-        /// Number of orbiting views per pile (0 = one overhead view; the seed used 16).
+        /// Number of orbiting views per pile, 0..=64 (0 = one overhead view; the seed used 16).
         #[arg(long, default_value_t = 0)]
         orbit: usize,
         /// Seed of the data set.
@@ -86,25 +97,26 @@ pub enum VisionCommand {
         /// Detections JSON with boxes and classes (optional).
         #[arg(long)]
         detections: Option<PathBuf>,
-        /// Only this class.
+        /// Only this class (bin picking; not with --table).
         #[arg(long, value_enum)]
         class: Option<ClassArg>,
         /// Gripper; `parallel` with detections runs the 2-D rectangle pipeline per box.
         #[arg(long, value_enum, default_value = "suction")]
         gripper: GripperArg,
-        /// Parcel mode: depth PNG of the empty table captured at calibration.
+        /// Parcel mode: depth PNG of the empty table captured at calibration
+        /// (suction only; not with --detections or --class).
         #[arg(long)]
         table: Option<PathBuf>,
         /// Sensor depth noise σ at 1 m in millimetres (0.06 Zivid-class, 1.6 RealSense-class).
         #[arg(long, default_value_t = 0.06)]
         sigma_mm_at_1m: f64,
-        /// Number of grasps to print.
+        /// Number of grasps to print, 1..=1000.
         #[arg(long, default_value_t = 3)]
         max: usize,
     },
     /// The seed's grasp validation (Table 3.2) on generated scenes.
     ValidateGrasps {
-        /// Number of scenes (split over the 4 presets).
+        /// Number of scenes (split over the 4 presets), 4..=1000000.
         #[arg(long, default_value_t = 1000)]
         scenes: usize,
         /// Seed of the scene set.
@@ -122,7 +134,7 @@ pub enum VisionCommand {
     },
     /// Parcel clearing runs (Table 5.1): 1, 5, 10, 15, 20 parcels × runs.
     ClearParcels {
-        /// Runs per scenario.
+        /// Runs per scenario, 1..=10000.
         #[arg(long, default_value_t = 10)]
         runs: usize,
         /// Seed.
@@ -157,6 +169,14 @@ impl VisionCommand {
                 seed,
                 no_masks,
             } => {
+                anyhow::ensure!(
+                    (1..=MAX_SCENES).contains(&count),
+                    "--count {count} must be 1..={MAX_SCENES}"
+                );
+                anyhow::ensure!(
+                    orbit <= MAX_ORBIT_VIEWS,
+                    "--orbit {orbit} must be 0..={MAX_ORBIT_VIEWS}"
+                );
                 let preset: Preset = preset.parse()?;
                 let mut sensor = Sensor::by_name(&sensor)?;
                 if let Some(w) = width {
@@ -171,14 +191,17 @@ impl VisionCommand {
                         elevation_rad: 55f64.to_radians(),
                     };
                 }
-                bop::write_dataset_header(&out, &sensor)
-                    .with_context(|| format!("writing {}", out.display()))?;
                 let bar = progress_bar(count as u64, "scenes");
-                for i in 0..count {
-                    let s = scene::generate_scene(&config, seed, i as u64);
-                    bop::write_scene(&out, i, &sensor, &s, !no_masks)?;
-                    bar.inc(1);
-                }
+                bop::write_dataset(&out, |dir| {
+                    bop::write_dataset_header(dir, &sensor)?;
+                    for i in 0..count {
+                        let s = scene::generate_scene(&config, seed, i as u64);
+                        bop::write_scene(dir, i, &sensor, &s, !no_masks)?;
+                        bar.inc(1);
+                    }
+                    Ok(())
+                })
+                .with_context(|| format!("writing {}", out.display()))?;
                 bar.finish();
                 eprintln!("wrote {count} scenes to {}", out.display());
                 Ok(())
@@ -197,6 +220,24 @@ impl VisionCommand {
                     sigma_mm_at_1m.is_finite() && sigma_mm_at_1m >= 0.0,
                     "--sigma-mm-at-1m {sigma_mm_at_1m} must be ≥ 0"
                 );
+                anyhow::ensure!(
+                    (1..=MAX_GRASPS).contains(&max),
+                    "--max {max} must be 1..={MAX_GRASPS}"
+                );
+                if table.is_some() {
+                    anyhow::ensure!(
+                        detections.is_none() && class.is_none(),
+                        "--table (parcel mode) takes no --detections or --class"
+                    );
+                    anyhow::ensure!(
+                        matches!(gripper, GripperArg::Suction),
+                        "--table (parcel mode) is for the suction gripper"
+                    );
+                }
+                let filter = class.map(|c| match c {
+                    ClassArg::Bottle => ObjectClass::Bottle,
+                    ClassArg::Can => ObjectClass::Can,
+                });
                 let info = CameraInfo::read(&camera)?;
                 let k = info.intrinsics;
                 let image = DepthImage::read_png(&depth, info.depth_scale_mm)?;
@@ -214,6 +255,9 @@ impl VisionCommand {
                 let mut out: Vec<GraspJson> = Vec::new();
                 if let Some(table) = table {
                     let table_img = DepthImage::read_png(&table, info.depth_scale_mm)?;
+                    table_img
+                        .check_size(&k)
+                        .with_context(|| table.display().to_string())?;
                     let cfg = ParcelConfig {
                         sigma_at_1m_m: sigma_mm_at_1m / 1000.0,
                         ..ParcelConfig::default()
@@ -222,8 +266,17 @@ impl VisionCommand {
                         out.push(GraspJson::new(&g, base_T_camera.as_ref()));
                     }
                 } else if let (GripperArg::Parallel, Some(d)) = (gripper, &dets) {
-                    for det in &d.detections {
-                        let is_bottle = det.class == Some(ObjectClass::Bottle);
+                    // Without a class a box is taken for a bottle (the 2-D
+                    // pipeline was the seed's for transparent bottles).
+                    let boxes = d.detections.iter().filter(|det| {
+                        filter.is_none_or(|f| det.class.unwrap_or(ObjectClass::Bottle) == f)
+                    });
+                    for det in boxes {
+                        if out.len() == max {
+                            break;
+                        }
+                        let is_bottle =
+                            det.class.unwrap_or(ObjectClass::Bottle) == ObjectClass::Bottle;
                         if let Some(r) = rect_grasp(&image, &k, det.bbox_px, is_bottle) {
                             let g = crate::grasp::Grasp {
                                 class: det.class.unwrap_or(ObjectClass::Bottle),
@@ -258,10 +311,6 @@ impl VisionCommand {
                         up_camera,
                         detections: dets.as_ref().map(|d| d.detections.as_slice()),
                     };
-                    let filter = class.map(|c| match c {
-                        ClassArg::Bottle => ObjectClass::Bottle,
-                        ClassArg::Can => ObjectClass::Can,
-                    });
                     for g in estimate(&frame, &cfg, filter, max) {
                         out.push(GraspJson::new(&g, base_T_camera.as_ref()));
                     }
@@ -282,6 +331,10 @@ impl VisionCommand {
                 anyhow::ensure!(
                     scenes >= 4,
                     "--scenes {scenes}: need at least one scene per preset (4)"
+                );
+                anyhow::ensure!(
+                    scenes <= MAX_SCENES,
+                    "--scenes {scenes} must be at most {MAX_SCENES}"
                 );
                 anyhow::ensure!(
                     (64..=8192).contains(&width),
@@ -310,7 +363,10 @@ impl VisionCommand {
                 json,
                 tray,
             } => {
-                anyhow::ensure!(runs >= 1, "--runs must be ≥ 1");
+                anyhow::ensure!(
+                    (1..=MAX_RUNS).contains(&runs),
+                    "--runs {runs} must be 1..={MAX_RUNS}"
+                );
                 anyhow::ensure!(
                     (64..=8192).contains(&width),
                     "--width {width} must be 64..=8192"

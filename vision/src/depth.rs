@@ -109,21 +109,36 @@ impl DepthImage {
         })
     }
 
-    /// Reads a 16-bit (or 8-bit) grayscale PNG in units of `scale_mm` millimetres.
+    /// Reads a 16-bit grayscale PNG in units of `scale_mm` millimetres. The
+    /// format is read from the file's content, not its name; any other pixel
+    /// format (8-bit, colour, alpha) is refused, as its units are not depth.
     pub fn read_png(path: &Path, scale_mm: f64) -> Result<Self, VisionError> {
-        let img = image::open(path).map_err(|e| VisionError::Image {
+        let image_error = |message: String| VisionError::Image {
             path: path.into(),
-            message: e.to_string(),
-        })?;
-        let color = img.color();
-        if color.has_color() || color.has_alpha() {
-            return Err(VisionError::Image {
-                path: path.into(),
-                message: format!("depth PNG must be single-channel grayscale, found {color:?}"),
-            });
+            message,
+        };
+        let img = image::ImageReader::open(path)
+            .map_err(|e| VisionError::io(path, e))?
+            .with_guessed_format()
+            .map_err(|e| VisionError::io(path, e))?
+            .decode()
+            .map_err(|e| image_error(e.to_string()))?;
+        match img {
+            image::DynamicImage::ImageLuma16(g) => {
+                let d = Self::from_u16(g.width(), g.height(), g.as_raw(), scale_mm);
+                if let Some(i) = d.data_m.iter().position(|z| !z.is_finite()) {
+                    return Err(image_error(format!(
+                        "unit {} at pixel {i} × {scale_mm} mm is not a finite depth",
+                        g.as_raw()[i]
+                    )));
+                }
+                Ok(d)
+            }
+            other => Err(image_error(format!(
+                "depth PNG must be 16-bit grayscale, found {:?}",
+                other.color()
+            ))),
         }
-        let g = img.into_luma16();
-        Ok(Self::from_u16(g.width(), g.height(), g.as_raw(), scale_mm))
     }
 
     /// Camera-frame points of every valid pixel.
@@ -171,6 +186,32 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn an_8_bit_png_is_refused_and_the_format_comes_from_the_content() {
+        let dir = std::env::temp_dir().join(format!("ballista-depth8-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p8 = dir.join("gray8.png");
+        image::GrayImage::from_pixel(4, 3, image::Luma([200u8]))
+            .save(&p8)
+            .unwrap();
+        let e = DepthImage::read_png(&p8, 1.0).unwrap_err();
+        assert!(
+            e.to_string().contains("must be 16-bit grayscale, found L8"),
+            "{e}"
+        );
+        // A 16-bit PNG without the .png suffix still reads.
+        let named = dir.join("d.png");
+        DepthImage::from_vec(4, 3, vec![0.8; 12])
+            .unwrap()
+            .write_png(&named, 1.0)
+            .unwrap();
+        let bare = dir.join("depth-without-suffix");
+        std::fs::copy(&named, &bare).unwrap();
+        let d = DepthImage::read_png(&bare, 1.0).unwrap();
+        assert_eq!((d.width, d.height, d.data_m[5]), (4, 3, 0.8));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

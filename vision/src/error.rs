@@ -21,6 +21,14 @@ pub enum VisionError {
         /// The parser error.
         source: serde_json::Error,
     },
+    /// A file that parsed but whose content is rejected.
+    #[error("{path}: {error}")]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong in it.
+        error: Box<VisionError>,
+    },
     /// An image could not be decoded or encoded.
     #[error("{path}: image error: {message}")]
     Image {
@@ -32,6 +40,14 @@ pub enum VisionError {
     /// Camera intrinsics that cannot describe a camera.
     #[error("invalid intrinsics: {0}")]
     Intrinsics(String),
+    /// Another field of the camera file out of range.
+    #[error("invalid camera field `{name}`: {reason}")]
+    CameraField {
+        /// Which field.
+        name: String,
+        /// Why it is rejected.
+        reason: String,
+    },
     /// A depth image whose size or values do not fit what was asked.
     #[error("invalid depth image: {0}")]
     Depth(String),
@@ -67,6 +83,14 @@ impl VisionError {
         Self::Io {
             path: path.into(),
             source,
+        }
+    }
+
+    /// Names the file a content error was found in.
+    pub fn in_file(self, path: impl Into<PathBuf>) -> Self {
+        Self::InFile {
+            path: path.into(),
+            error: Box::new(self),
         }
     }
 }

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// A pose as written in JSON files: translation in metres, unit quaternion (x, y, z, w).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PoseJson {
     /// Translation in metres.
     pub translation_m: [f64; 3],

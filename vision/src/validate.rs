@@ -76,13 +76,10 @@ pub struct MeanStd {
 }
 
 impl MeanStd {
-    /// Of a sample (zeros when empty).
-    pub fn of(v: &[f64]) -> Self {
+    /// Of a sample; `None` when it is empty (no grasp to measure).
+    pub fn of(v: &[f64]) -> Option<Self> {
         if v.is_empty() {
-            return Self {
-                mean: 0.0,
-                std: 0.0,
-            };
+            return None;
         }
         let n = v.len() as f64;
         let mean = v.iter().sum::<f64>() / n;
@@ -91,20 +88,21 @@ impl MeanStd {
         } else {
             0.0
         };
-        Self {
+        Some(Self {
             mean,
             std: var.sqrt(),
-        }
+        })
     }
 }
 
 /// Figures for one class, as in Table 3.2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassReport {
-    /// Grasp position error against the reference grasp, mm.
-    pub position_error_mm: MeanStd,
-    /// Grasp rotation error against the reference grasp, degrees.
-    pub rotation_error_deg: MeanStd,
+    /// Grasp position error against the reference grasp, mm (`None`, JSON
+    /// `null`, when no grasp of the class was correctly classified).
+    pub position_error_mm: Option<MeanStd>,
+    /// Grasp rotation error against the reference grasp, degrees (`None` as above).
+    pub rotation_error_deg: Option<MeanStd>,
     /// Runs (scenes containing the class) that produced a collision-free grasp, %.
     pub valid_grasps_pct: f64,
     /// Valid grasps whose nearest object has the inferred class, %.
@@ -353,15 +351,23 @@ pub fn format_table(r: &ValidationReport) -> String {
         ("Bottle", &r.bottle, SEED_TABLE_3_2[0]),
         ("Can", &r.can, SEED_TABLE_3_2[1]),
     ] {
+        // No correctly classified grasp: nothing was measured.
+        let cell = |m: Option<MeanStd>, f: fn(MeanStd) -> f64| {
+            m.map_or_else(|| "n/a".to_string(), |m| format!("{:.3}", f(m)))
+        };
         s.push_str(&format!(
-            "{:<22} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.2} {:>11.2}\n",
+            "{:<22} {:>9} {:>9} {:>9} {:>9} {:>8.2} {:>11}\n",
             format!("{name} (Ballista)"),
-            c.position_error_mm.mean,
-            c.position_error_mm.std,
-            c.rotation_error_deg.mean,
-            c.rotation_error_deg.std,
+            cell(c.position_error_mm, |m| m.mean),
+            cell(c.position_error_mm, |m| m.std),
+            cell(c.rotation_error_deg, |m| m.mean),
+            cell(c.rotation_error_deg, |m| m.std),
             c.valid_grasps_pct,
-            c.classified_correctly_pct
+            if c.valid > 0 {
+                format!("{:.2}", c.classified_correctly_pct)
+            } else {
+                "n/a".into()
+            }
         ));
         s.push_str(&format!(
             "{:<22} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.2} {:>11.2}\n",
@@ -446,8 +452,8 @@ mod tests {
         // (report, position mm, rotation deg) targets per class.
         for (c, pos_mm, rot_deg) in [(&r.bottle, 2.0, 0.5), (&r.can, 2.0, 1.5)] {
             assert!(c.runs >= 5, "{c:?}");
-            assert!(c.position_error_mm.mean <= pos_mm, "{c:?}");
-            assert!(c.rotation_error_deg.mean <= rot_deg, "{c:?}");
+            assert!(c.position_error_mm.unwrap().mean <= pos_mm, "{c:?}");
+            assert!(c.rotation_error_deg.unwrap().mean <= rot_deg, "{c:?}");
             // No single grasp far off (a flipped bottle is 180°).
             assert!(c.max_rotation_error_deg < 5.0, "{c:?}");
             assert!(c.max_position_error_mm < 10.0, "{c:?}");
@@ -500,8 +506,9 @@ mod tests {
 
     #[test]
     fn mean_std_uses_the_sample_deviation() {
-        let m = MeanStd::of(&[1.0, 2.0, 3.0, 4.0]);
+        let m = MeanStd::of(&[1.0, 2.0, 3.0, 4.0]).unwrap();
         assert!((m.mean - 2.5).abs() < 1e-12);
         assert!((m.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!(MeanStd::of(&[]), None);
     }
 }

@@ -7,6 +7,7 @@ use std::path::Path;
 
 /// One detected object.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Detection {
     /// Detected class; `None` lets the estimator classify from geometry.
     #[serde(default)]
@@ -24,6 +25,7 @@ fn default_score() -> f64 {
 
 /// The detections JSON file: `{"detections": [...]}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Detections {
     /// The boxes.
     pub detections: Vec<Detection>,
@@ -37,7 +39,7 @@ impl Detections {
             path: path.into(),
             source,
         })?;
-        d.validate(width, height)?;
+        d.validate(width, height).map_err(|e| e.in_file(path))?;
         Ok(d)
     }
 
@@ -90,6 +92,15 @@ mod tests {
         let e = d.validate(640, 480).unwrap_err();
         assert!(e.to_string().starts_with("detection 1:"), "{e}");
         assert!(d.validate(700, 480).is_ok());
+    }
+
+    #[test]
+    fn a_misspelt_field_is_a_json_error_not_ignored() {
+        let e = serde_json::from_str::<Detections>(
+            r#"{"detections": [{"clas": "can", "bbox_px": [0, 0, 1, 1]}]}"#,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("unknown field `clas`"), "{e}");
     }
 
     #[test]

@@ -70,6 +70,64 @@ pub fn camera_info(
     }
 }
 
+/// Writes a data set to `out` in full or not at all. `write` fills a fresh
+/// folder beside `out` (`.NAME.partial-PID`), which is renamed to `out` when
+/// `write` succeeds and removed when it fails. `out` must not exist or be an
+/// empty folder, so nothing already there is overwritten or mixed in; its
+/// missing parent folders are created.
+pub fn write_dataset(
+    out: &Path,
+    write: impl FnOnce(&Path) -> Result<(), VisionError>,
+) -> Result<(), VisionError> {
+    use std::io::{Error, ErrorKind};
+    let exists = match std::fs::read_dir(out) {
+        Ok(mut entries) => {
+            if entries.next().is_some() {
+                return Err(VisionError::io(
+                    out,
+                    Error::new(
+                        ErrorKind::AlreadyExists,
+                        "the output folder is not empty (choose a new one)",
+                    ),
+                ));
+            }
+            true
+        }
+        Err(e) if e.kind() == ErrorKind::NotFound => false,
+        Err(e) => return Err(VisionError::io(out, e)),
+    };
+    let name = out.file_name().ok_or_else(|| {
+        VisionError::io(
+            out,
+            Error::new(ErrorKind::InvalidInput, "not a folder name"),
+        )
+    })?;
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let partial = parent.join(format!(
+        ".{}.partial-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).map_err(|e| VisionError::io(&partial, e))?;
+    }
+    mkdir(&partial)?;
+    let finish = write(&partial).and_then(|()| {
+        if exists {
+            std::fs::remove_dir(out).map_err(|e| VisionError::io(out, e))?;
+        }
+        std::fs::rename(&partial, out).map_err(|e| VisionError::io(out, e))
+    });
+    if finish.is_err() {
+        // Best effort: the error that stopped the writing is what matters.
+        let _ = std::fs::remove_dir_all(&partial);
+    }
+    finish
+}
+
 /// Writes the data-set level files (camera.json, models_info.json).
 pub fn write_dataset_header(out: &Path, sensor: &Sensor) -> Result<(), VisionError> {
     mkdir(out)?;
@@ -207,4 +265,64 @@ pub fn write_scene(
         .collect();
     write_json(&dir.join("scene_objects.json"), &Value::Array(objects))?;
     Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fresh(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("ballista-bop-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn listing(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_data_set_is_written_in_full_or_not_at_all() {
+        let root = fresh("atomic");
+        let out = root.join("set");
+        // A writer that fails half-way leaves nothing behind.
+        let e = write_dataset(&out, |dir| {
+            write_json(&dir.join("camera.json"), &json!({}))?;
+            Err(VisionError::io(dir, std::io::Error::other("disk full")))
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("disk full"), "{e}");
+        assert!(listing(&root).is_empty(), "{:?}", listing(&root));
+        // One that succeeds leaves exactly its files under OUT, also when
+        // OUT existed as an empty folder.
+        std::fs::create_dir(&out).unwrap();
+        write_dataset(&out, |dir| write_json(&dir.join("camera.json"), &json!({}))).unwrap();
+        assert_eq!(listing(&root), ["set"]);
+        assert_eq!(listing(&out), ["camera.json"]);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_folder_with_files_in_it_is_refused_and_left_as_it_was() {
+        let root = fresh("busy");
+        let out = root.join("set");
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("depth.png"), b"mine").unwrap();
+        let e = write_dataset(&out, |_| panic!("must not be called")).unwrap_err();
+        assert!(e.to_string().contains("not empty"), "{e}");
+        assert_eq!(listing(&out), ["depth.png"]);
+        assert_eq!(std::fs::read(out.join("depth.png")).unwrap(), b"mine");
+        // A file where the folder should be is refused too.
+        let file = root.join("file");
+        std::fs::write(&file, b"x").unwrap();
+        assert!(write_dataset(&file, |_| Ok(())).is_err());
+        assert_eq!(std::fs::read(&file).unwrap(), b"x");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }

@@ -56,7 +56,10 @@ impl std::str::FromStr for Preset {
         } else {
             return Err(bad("expected mixN or parcelsN"));
         };
-        let n: usize = n.parse().map_err(|_| bad("the count is not a number"))?;
+        if n.is_empty() || !n.bytes().all(|b| b.is_ascii_digit()) {
+            return Err(bad("the count is not a number"));
+        }
+        let n: usize = n.parse().map_err(|_| bad("the count must be 1..=500"))?;
         if n == 0 || n > 500 {
             return Err(bad("the count must be 1..=500"));
         }
@@ -509,6 +512,17 @@ pub fn generate_scene(config: &SceneConfig, seed: u64, index: u64) -> GeneratedS
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_preset_count_is_digits_only() {
+        for bad in ["mix+5", "mix-5", "mix 5", "mix", "parcels1e2", "mix٣"] {
+            assert!(bad.parse::<Preset>().is_err(), "{bad}");
+        }
+        assert_eq!(
+            "mix20".parse::<Preset>().unwrap(),
+            Preset::Mix { max_objects: 20 }
+        );
+    }
 
     #[test]
     fn same_seed_and_index_give_the_same_scene_bit_for_bit() {
