@@ -57,13 +57,15 @@ impl Intrinsics {
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !v.is_finite() || v <= 0.0 {
-                return Err(VisionError::Intrinsics(format!("{name} = {v} must be > 0")));
+                return Err(VisionError::Intrinsics(format!(
+                    "{name} = {v:?} must be > 0"
+                )));
             }
         }
         for (name, v, size) in [("cx", self.cx, self.width), ("cy", self.cy, self.height)] {
             if !v.is_finite() || !(0.0..=f64::from(size)).contains(&v) {
                 return Err(VisionError::Intrinsics(format!(
-                    "{name} = {v} must lie in the image, 0..={size} px"
+                    "{name} = {v:?} must lie in the image, 0..={size} px"
                 )));
             }
         }
@@ -71,7 +73,7 @@ impl Intrinsics {
             let fov_deg = 2.0 * (f64::from(size) / (2.0 * f)).atan().to_degrees();
             if !(MIN_FOV_DEG..=MAX_FOV_DEG).contains(&fov_deg) {
                 return Err(VisionError::Intrinsics(format!(
-                    "{name} = {f} px gives a {fov_deg:.3}° field of view over {size} px; \
+                    "{name} = {f:?} px gives a {fov_deg:.3}° field of view over {size} px; \
                      a depth camera has {MIN_FOV_DEG}–{MAX_FOV_DEG}°"
                 )));
             }
@@ -203,7 +205,7 @@ impl CameraInfo {
             return Err(VisionError::CameraField {
                 name: "depth_scale_mm".into(),
                 reason: format!(
-                    "{} must be {}..={} mm per unit (1 = mm, 0.1 = 0.1 mm)",
+                    "{:?} must be {}..={} mm per unit (1 = mm, 0.1 = 0.1 mm)",
                     self.depth_scale_mm,
                     DEPTH_SCALE_MM_RANGE.start(),
                     DEPTH_SCALE_MM_RANGE.end()
@@ -224,7 +226,7 @@ impl CameraInfo {
                 if !v.is_finite() || v <= 0.0 {
                     return Err(VisionError::CameraField {
                         name: name.into(),
-                        reason: format!("{v} must be > 0"),
+                        reason: format!("{v:?} must be > 0"),
                     });
                 }
             }

@@ -18,11 +18,16 @@ pub struct PoseJson {
     pub rotation_xyzw: [f64; 4],
 }
 
+/// Largest translation component a pose file may hold, metres: far beyond
+/// any cell, short of values that lose millimetres in f64 arithmetic.
+pub const MAX_TRANSLATION_M: f64 = 1000.0;
+
 /// How far from 1 a quaternion norm may be before it is rejected rather than renormalised.
 const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
 impl PoseJson {
-    /// Converts to an isometry, rejecting non-finite values and non-unit quaternions.
+    /// Converts to an isometry, rejecting non-finite values, translation
+    /// components beyond ±[`MAX_TRANSLATION_M`] and non-unit quaternions.
     pub fn to_isometry(&self, name: &str) -> Result<Isometry3<f64>, VisionError> {
         let bad = |reason: String| VisionError::Transform {
             name: name.to_string(),
@@ -39,9 +44,18 @@ impl PoseJson {
         let [x, y, z, w] = self.rotation_xyzw;
         let q = Quaternion::new(w, x, y, z);
         if (q.norm() - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-            return Err(bad(format!("quaternion norm {} is not 1", q.norm())));
+            return Err(bad(format!("quaternion norm {:?} is not 1", q.norm())));
         }
         let [tx, ty, tz] = self.translation_m;
+        if let Some(v) = self
+            .translation_m
+            .iter()
+            .find(|v| v.abs() > MAX_TRANSLATION_M)
+        {
+            return Err(bad(format!(
+                "translation component {v:?} m is beyond ±{MAX_TRANSLATION_M} m"
+            )));
+        }
         Ok(Isometry3::from_parts(
             Translation3::new(tx, ty, tz),
             UnitQuaternion::from_quaternion(q),
@@ -141,6 +155,24 @@ mod tests {
         };
         let e = p.to_isometry("base_T_camera").unwrap_err();
         assert!(e.to_string().contains("base_T_camera"), "{e}");
+    }
+
+    #[test]
+    fn a_translation_beyond_any_cell_is_rejected_with_its_name() {
+        let p = PoseJson {
+            translation_m: [1e308, 0.0, 0.0],
+            rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        };
+        let e = p.to_isometry("base_T_camera").unwrap_err().to_string();
+        assert!(
+            e.contains("`base_T_camera`") && e.contains("1e308 m"),
+            "{e}"
+        );
+        let near = PoseJson {
+            translation_m: [999.0, 0.0, 0.0],
+            ..p
+        };
+        assert!(near.to_isometry("base_T_camera").is_ok());
     }
 
     #[test]
