@@ -440,3 +440,89 @@ fn vision_commands_refuse_bad_arguments_and_write_nothing() {
         "--runs 18446744073709551615 must be 1..=10000",
     );
 }
+
+/// The parallel gripper's 2-D pipeline (`--gripper parallel` with detections)
+/// goes through the same approach check as the depth pipeline: a grasp
+/// that clears the generated bin is valid, and the same grasp with the bin's
+/// walls drawn in tight around the object is refused for the wall.
+#[test]
+fn parallel_grasps_from_boxes_are_checked_against_the_bin_walls() {
+    let dir = temp_dir("vision-parallel");
+    let out = dir.join("scenes");
+    let run = ballista(&[
+        "scenes",
+        "--count",
+        "1",
+        "--preset",
+        "mix10",
+        "--seed",
+        "3",
+        "--width",
+        "640",
+        "--no-masks",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let scene = out.join("test/000000");
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(scene.join(name)).unwrap()).unwrap()
+    };
+    let (info, objects) = (read("scene_gt_info.json"), read("scene_objects.json"));
+    // The most visible object, boxed as a detector would.
+    let (best, _) = info["0"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (i, v["visib_fract"].as_f64().unwrap()))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    let class = objects[best]["class"].as_str().unwrap().to_string();
+    let dets = dir.join("boxes.json");
+    std::fs::write(
+        &dets,
+        serde_json::json!({"detections": [{"class": class, "bbox_px": info["0"][best]["bbox_visib"]}]})
+            .to_string(),
+    )
+    .unwrap();
+    let depth = scene.join("depth/000000.png");
+    let camera = scene.join("camera/000000.json");
+    let grasp = |camera: &std::path::Path| {
+        ok_json(&[
+            "grasp",
+            "--depth",
+            depth.to_str().unwrap(),
+            "--camera",
+            camera.to_str().unwrap(),
+            "--detections",
+            dets.to_str().unwrap(),
+            "--gripper",
+            "parallel",
+        ])["grasps"][0]
+            .clone()
+    };
+    let free = grasp(&camera);
+    assert_eq!(free["valid"], true, "{free}");
+    // The bin shrunk to a 60 × 60 mm well centred under the grasp.
+    let mut cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&camera).unwrap()).unwrap();
+    let at = free["camera_T_grasp"]["translation_m"].clone();
+    let bin = &mut cam["bin"];
+    bin["camera_T_bin"]["translation_m"][0] = at[0].clone();
+    bin["camera_T_bin"]["translation_m"][1] = at[1].clone();
+    bin["inner_length_m"] = 0.06.into();
+    bin["inner_width_m"] = 0.06.into();
+    let tight = dir.join("tight.json");
+    std::fs::write(&tight, cam.to_string()).unwrap();
+    let walled = grasp(&tight);
+    assert_eq!(walled["valid"], false, "{walled}");
+    assert_eq!(
+        walled["reason"], "gripper collides with a bin wall during approach",
+        "{walled}"
+    );
+}

@@ -2,7 +2,7 @@
 
 use crate::camera::CameraInfo;
 use crate::depth::DepthImage;
-use crate::grasp::collision::BinWalls;
+use crate::grasp::collision::{check_approach, BinWalls};
 use crate::grasp::detections::Detections;
 use crate::grasp::parallel::rect_grasp;
 use crate::grasp::parcel::{parcel_grasps, ParcelConfig};
@@ -266,6 +266,8 @@ impl VisionCommand {
                         out.push(GraspJson::new(&g, base_T_camera.as_ref()));
                     }
                 } else if let (GripperArg::Parallel, Some(d)) = (gripper, &dets) {
+                    let walls = info.bin.as_ref().map(BinWalls::new).transpose()?;
+                    let max_tilt_rad = EstimatorConfig::default().max_tilt_rad;
                     // Without a class a box is taken for a bottle (the 2-D
                     // pipeline was the seed's for transparent bottles).
                     let boxes = d.detections.iter().filter(|det| {
@@ -275,16 +277,31 @@ impl VisionCommand {
                         if out.len() == max {
                             break;
                         }
-                        let is_bottle =
-                            det.class.unwrap_or(ObjectClass::Bottle) == ObjectClass::Bottle;
-                        if let Some(r) = rect_grasp(&image, &k, det.bbox_px, is_bottle) {
+                        let class = det.class.unwrap_or(ObjectClass::Bottle);
+                        if let Some(r) =
+                            rect_grasp(&image, &k, det.bbox_px, class == ObjectClass::Bottle)
+                        {
+                            // The same approach check as the depth pipeline's:
+                            // opening, tilt, bin walls and neighbours in the
+                            // finger volumes, which reach down about half the
+                            // object's width (a lying bottle's axis).
+                            let half_width_m = r.opening_width_m / 2.0;
+                            let check = check_approach(
+                                &r.camera_T_grasp,
+                                &Gripper::PARALLEL,
+                                half_width_m,
+                                half_width_m,
+                                &up_camera,
+                                max_tilt_rad,
+                                walls.as_ref(),
+                                &image,
+                                &k,
+                            );
                             let g = crate::grasp::Grasp {
-                                class: det.class.unwrap_or(ObjectClass::Bottle),
+                                class,
                                 camera_T_grasp: r.camera_T_grasp,
-                                valid: r.opening_width_m + 0.01 <= 0.140,
-                                reason: (r.opening_width_m + 0.01 > 0.140).then_some(
-                                    crate::grasp::collision::InvalidReason::OpeningTooWide,
-                                ),
+                                valid: check.is_ok(),
+                                reason: check.err(),
                                 score: det.score,
                                 opening_width_m: Some(r.opening_width_m),
                                 pixel: r.centre_px,
