@@ -382,9 +382,16 @@ fn preprocess(a: PreprocessArgs) -> Result<()> {
     Ok(())
 }
 
+/// Most demonstrations one `demos simulate` call records.
+pub const MAX_SIMULATED_DEMOS: usize = 100_000;
+
 fn simulate(a: SimulateArgs) -> Result<()> {
     let mut cfg = SimulatorConfig::preset(a.preset, a.seed);
     if let Some(n) = a.demos {
+        anyhow::ensure!(
+            (1..=MAX_SIMULATED_DEMOS).contains(&n),
+            "--demos {n} must be 1..={MAX_SIMULATED_DEMOS}"
+        );
         cfg.demos = n;
     }
     if a.format == RecordingFormat::Motive {

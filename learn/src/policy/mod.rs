@@ -81,6 +81,74 @@ pub enum PolicyError {
     /// A generation request is invalid.
     #[error("invalid generation request: {0}")]
     Request(String),
+    /// `policy.json` parsed but describes no usable network.
+    #[error("{path}: {reason}")]
+    Config {
+        /// File.
+        path: PathBuf,
+        /// The field and what is wrong with it.
+        reason: String,
+    },
+}
+
+/// Largest target component [`Policy::generate`] accepts, metres (a throw
+/// lands within metres; far beyond, the network's inputs lose all meaning).
+pub const MAX_TARGET_M: f64 = 100.0;
+
+/// Most states one [`Policy::generate`] call produces (an hour at 250 Hz).
+pub const MAX_GENERATED_SAMPLES: usize = 1_000_000;
+
+impl PolicyConfig {
+    /// Checks what [`Policy::load`] and [`Policy::generate`] rely on, naming the field.
+    pub fn check(&self) -> Result<(), String> {
+        let inputs = features::inputs(self.time_signal);
+        if !(1..=train::MAX_HIDDEN_UNITS).contains(&self.hidden_units) {
+            return Err(format!(
+                "config.hidden_units {} must be 1..={}",
+                self.hidden_units,
+                train::MAX_HIDDEN_UNITS
+            ));
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
+            return Err(format!(
+                "config.rate_hz {:?} must be positive",
+                self.rate_hz
+            ));
+        }
+        if !(1..=MAX_GENERATED_SAMPLES).contains(&self.typical_samples) {
+            return Err(format!(
+                "config.typical_samples {} must be 1..={MAX_GENERATED_SAMPLES}",
+                self.typical_samples
+            ));
+        }
+        let q = self.initial_orientation;
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm.is_finite() && norm > 1e-9) {
+            return Err(format!(
+                "config.initial_orientation {q:?} is not a rotation"
+            ));
+        }
+        for (name, st, width) in [
+            ("input", &self.input, inputs),
+            ("output", &self.output, features::OUTPUTS),
+        ] {
+            if st.mean.len() != width || st.std.len() != width {
+                return Err(format!(
+                    "config.{name} has {} means and {} deviations, the network {width}",
+                    st.mean.len(),
+                    st.std.len()
+                ));
+            }
+            if st.mean.iter().any(|v| !v.is_finite())
+                || st.std.iter().any(|v| !(v.is_finite() && *v > 0.0))
+            {
+                return Err(format!(
+                    "config.{name}: means must be finite and deviations positive"
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 pub(crate) fn candle_err(
@@ -154,6 +222,10 @@ impl Policy {
             path: path.clone(),
             source,
         })?;
+        file.config.check().map_err(|reason| PolicyError::Config {
+            path: path.clone(),
+            reason,
+        })?;
         let c = &file.config;
         let mut varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
@@ -191,8 +263,10 @@ impl Policy {
         target_m: &Vector3<f64>,
         samples: usize,
     ) -> Result<Vec<State>, PolicyError> {
-        if samples == 0 {
-            return Err(PolicyError::Request("at least one sample".into()));
+        if !(1..=MAX_GENERATED_SAMPLES).contains(&samples) {
+            return Err(PolicyError::Request(format!(
+                "{samples} samples; 1..={MAX_GENERATED_SAMPLES}"
+            )));
         }
         let finite = initial
             .position_m
@@ -204,6 +278,11 @@ impl Policy {
             return Err(PolicyError::Request(
                 "initial state and target must be finite".into(),
             ));
+        }
+        if let Some(v) = target_m.iter().find(|v| v.abs() > MAX_TARGET_M) {
+            return Err(PolicyError::Request(format!(
+                "target component {v:?} m is beyond ±{MAX_TARGET_M} m"
+            )));
         }
         let c = &self.file.config;
         let mut out = Vec::with_capacity(samples);

@@ -344,6 +344,11 @@ fn mean_initial_orientation(demos: &[&Demonstration]) -> [f64; 4] {
     [q[0], q[1], q[2], q[3]]
 }
 
+/// Most units per hidden layer [`train`] accepts.
+pub const MAX_HIDDEN_UNITS: usize = 4096;
+/// Most epochs [`train`] accepts.
+pub const MAX_EPOCHS: usize = 1_000_000;
+
 /// Trains a policy on `demos`; `on_epoch` sees every epoch's losses.
 pub fn train(
     demos: &[Demonstration],
@@ -375,6 +380,35 @@ pub fn train(
         return Err(PolicyError::Training(
             "hidden_units, batch_size, epochs and learning_rate must be positive".into(),
         ));
+    }
+    if cfg.hidden_units > MAX_HIDDEN_UNITS || cfg.epochs > MAX_EPOCHS {
+        return Err(PolicyError::Training(format!(
+            "hidden_units {} and epochs {} must be at most {MAX_HIDDEN_UNITS} and {MAX_EPOCHS}",
+            cfg.hidden_units, cfg.epochs
+        )));
+    }
+    for (name, v) in [
+        ("input_noise", cfg.input_noise),
+        ("weight_decay", cfg.weight_decay),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(PolicyError::Training(format!(
+                "{name} must be finite and ≥ 0, got {v:?}"
+            )));
+        }
+    }
+    if !(cfg.huber_delta.is_finite() && cfg.huber_delta > 0.0) {
+        return Err(PolicyError::Training(format!(
+            "huber_delta must be positive, got {:?}",
+            cfg.huber_delta
+        )));
+    }
+    if cfg.validation_demos >= demos.len() {
+        return Err(PolicyError::Training(format!(
+            "{} held-out demonstrations leave none of the {} to train on",
+            cfg.validation_demos,
+            demos.len()
+        )));
     }
     if let Some(d) = demos.iter().find(|d| d.states.len() < 2) {
         return Err(PolicyError::Training(format!(
@@ -670,6 +704,61 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn flags_out_of_range_are_training_errors_naming_them_not_panics() {
+        let d = synthetic(4);
+        let base = TrainConfig::defaults(Architecture::Feedforward);
+        for (cfg, needle) in [
+            (
+                TrainConfig {
+                    input_noise: f64::NAN,
+                    ..base.clone()
+                },
+                "input_noise",
+            ),
+            (
+                TrainConfig {
+                    input_noise: -1.0,
+                    ..base.clone()
+                },
+                "input_noise",
+            ),
+            (
+                TrainConfig {
+                    weight_decay: -5.0,
+                    ..base.clone()
+                },
+                "weight_decay",
+            ),
+            (
+                TrainConfig {
+                    epochs: usize::MAX,
+                    ..base.clone()
+                },
+                "epochs",
+            ),
+            (
+                TrainConfig {
+                    hidden_units: 100_000,
+                    ..base.clone()
+                },
+                "hidden_units",
+            ),
+            (
+                TrainConfig {
+                    validation_demos: 4,
+                    ..base.clone()
+                },
+                "none of the 4",
+            ),
+        ] {
+            match train(&d, &cfg, &mut |_| {}) {
+                Err(PolicyError::Training(m)) => assert!(m.contains(needle), "{m}"),
+                other => panic!("{needle}: {:?}", other.map(|_| ())),
+            }
+        }
+    }
+
+    #[test]
     fn a_mirrored_demonstration_reflects_positions_target_and_orientation() {
         let d = &synthetic(1)[0];
         let m = mirrored(d);
@@ -731,6 +820,44 @@ pub(crate) mod tests {
     #[test]
     fn tiny_gru_learns_a_synthetic_throw() {
         learns(Architecture::Gru, 60, 1e-2, 0.05);
+    }
+
+    #[test]
+    fn a_saved_policy_whose_description_is_broken_is_refused_naming_the_field() {
+        let cfg = TrainConfig {
+            hidden_units: 4,
+            epochs: 1,
+            validation_demos: 1,
+            ..TrainConfig::defaults(Architecture::Feedforward)
+        };
+        let policy = train(&synthetic(3), &cfg, &mut |_| {}).unwrap();
+        let dir = std::env::temp_dir().join(format!("ballista-policy-{}", std::process::id()));
+        policy.save(&dir).unwrap();
+        let path = dir.join(super::super::CONFIG_FILE);
+        let good = std::fs::read_to_string(&path).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&good).unwrap();
+        v["config"]["input"]["std"] = serde_json::json!([1.0]);
+        std::fs::write(&path, v.to_string()).unwrap();
+        let e = super::super::Policy::load(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("policy.json") && e.contains("config.input"),
+            "{e}"
+        );
+        let mut v: serde_json::Value = serde_json::from_str(&good).unwrap();
+        v["config"]["rate_hz"] = serde_json::json!(0.0);
+        std::fs::write(&path, v.to_string()).unwrap();
+        let e = super::super::Policy::load(&dir).unwrap_err().to_string();
+        assert!(e.contains("config.rate_hz"), "{e}");
+        // The intact file loads, and generation refuses absurd requests.
+        std::fs::write(&path, &good).unwrap();
+        let p = super::super::Policy::load(&dir).unwrap();
+        let s0 = p.default_initial_state();
+        let far = nalgebra::Vector3::new(1e308, 0.0, 0.0);
+        assert!(p.generate(&s0, &far, 10).is_err());
+        assert!(p
+            .generate(&s0, &nalgebra::Vector3::new(1.5, 0.0, -1.0), usize::MAX)
+            .is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -61,7 +61,7 @@ pub enum PreprocessError {
 /// Every pre-processing constant. The defaults suit the simulator's presets;
 /// on a real rig they are tuned by inspecting the `--plot` figure, as the seed did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PreprocessConfig {
     /// Rigid-body name of the effector stand-in (the hand tool).
     pub effector_body: String,
@@ -125,7 +125,7 @@ impl Default for PreprocessConfig {
 
 /// Constants of the release-onset refinement ([`threshold::release_onset`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ReleaseOnsetConfig {
     /// How far before the Eq. 4.13 detection the release may lie, samples.
     pub search_back: usize,

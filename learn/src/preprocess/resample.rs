@@ -63,6 +63,9 @@ impl Resampled {
     }
 }
 
+/// Most samples one resampled recording may hold (an hour at 250 Hz is 0.9 M).
+pub const MAX_RESAMPLED_SAMPLES: usize = 10_000_000;
+
 /// Resamples `bodies` of `recording` at `rate_hz` by forward fill.
 ///
 /// The grid starts at the first instant every body has been observed (earlier
@@ -105,7 +108,24 @@ pub fn resample_forward_fill(
     let end_time_s = obs.last().map_or(start_time_s, |o| o.time_s);
     // A tiny tolerance keeps an observation exactly on a grid point from being missed by rounding.
     let eps_s = 1e-9;
-    let n = ((end_time_s - start_time_s) * rate_hz + eps_s).floor() as usize + 1;
+    let samples = ((end_time_s - start_time_s) * rate_hz + eps_s).floor() + 1.0;
+    if !(samples.is_finite() && samples <= MAX_RESAMPLED_SAMPLES as f64) {
+        // Name the longest silence: a mistyped time stamp shows up as one.
+        let gap = obs
+            .windows(2)
+            .map(|w| (w[1].time_s - w[0].time_s, w[0].time_s))
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        return Err(PreprocessError::Config(format!(
+            "{}: {:e} s from the first to the last observation at {rate_hz} Hz is {samples:e} \
+             samples, more than {MAX_RESAMPLED_SAMPLES}{}",
+            recording.source,
+            end_time_s - start_time_s,
+            gap.map_or(String::new(), |(g, t)| format!(
+                "; the longest gap, {g:e} s after t = {t} s, looks like a wrong time stamp"
+            ))
+        )));
+    }
+    let n = samples as usize;
     let mut tracks = Vec::with_capacity(bodies.len());
     for idx in &per_body {
         let mut track = BodyTrack {
@@ -193,5 +213,23 @@ mod tests {
             e.to_string(),
             "session.csv: body `Bottle` is never observed"
         );
+    }
+
+    #[test]
+    fn a_mistyped_time_stamp_is_an_error_naming_the_gap_not_an_abort() {
+        for t in [1e9, 1e308] {
+            let rec = Recording::new(
+                "session.csv",
+                vec![obs(0.0, "A", 0.0), obs(0.01, "A", 1.0), obs(t, "A", 2.0)],
+            );
+            let e = resample_forward_fill(&rec, &["A"], 100.0)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("session.csv"), "{e}");
+            assert!(e.contains("after t = 0.01 s"), "{e}");
+        }
+        // A high rate over a sane span is refused the same way.
+        let rec = Recording::new("r", vec![obs(0.0, "A", 0.0), obs(10.0, "A", 1.0)]);
+        assert!(resample_forward_fill(&rec, &["A"], 1e7).is_err());
     }
 }
