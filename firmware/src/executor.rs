@@ -508,6 +508,7 @@ impl Executor {
                     t_us: stored.t_us,
                     q: stored.q,
                     qd: stored.qd,
+                    qdd: stored.qdd,
                 });
             }
         }
@@ -569,6 +570,7 @@ impl Executor {
                 t_us: stored.t_us,
                 q: stored.q,
                 qd: stored.qd,
+                qdd: stored.qdd,
             });
         }
         Ok(())

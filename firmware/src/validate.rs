@@ -1,10 +1,25 @@
 //! Validation of knots at ingestion: finite numbers, strictly increasing
 //! times from 0, DoF and fields matching the interpolation, per-joint
-//! position, velocity and acceleration limits. A refusal names the knot,
+//! position, velocity and acceleration limits at the knot, and position and
+//! velocity along the segment that ends at it. A refusal names the knot,
 //! the joint, the value and the limit.
 
 use ballista_shared::error::{ErrorCode, Reject};
 use ballista_shared::units::{Interpolation, JointLimit, Knot};
+
+use crate::buffer::StoredKnot;
+use crate::interpolate::sample_segment;
+use crate::setpoint::JointState;
+
+/// Interior points at which a cubic or quintic segment is checked, evenly
+/// spaced (a fixed count: a bounded loop at ingestion, never in the tick).
+pub(crate) const SEGMENT_CHECK_POINTS: usize = 15;
+
+/// Relative excess over the velocity limit tolerated inside a segment: the
+/// Hermite interpolant of knots sampled from a limit-saturating plan
+/// overshoots the limit by far less, a position jump between knots by far
+/// more.
+pub(crate) const SEGMENT_VELOCITY_TOLERANCE: f32 = 0.05;
 
 /// What a knot is checked against.
 pub(crate) struct KnotRules<'a> {
@@ -26,6 +41,8 @@ pub(crate) struct Previous {
     pub q: [f32; ballista_shared::units::MAX_JOINTS],
     /// Its velocities, rad/s (zero when the interpolation has none).
     pub qd: [f32; ballista_shared::units::MAX_JOINTS],
+    /// Its accelerations, rad/s² (zero when the interpolation has none).
+    pub qdd: [f32; ballista_shared::units::MAX_JOINTS],
 }
 
 /// Checks knot number `index` given the previous accepted knot.
@@ -126,6 +143,62 @@ pub(crate) fn check_knot(
                 return Err(at(
                     ErrorCode::VelocityLimit,
                     speed,
+                    limit.velocity_max_rad_s,
+                ));
+            }
+        }
+    }
+    if let (Interpolation::Cubic | Interpolation::Quintic, Some(p)) =
+        (rules.interpolation, previous)
+    {
+        check_segment(rules, index, knot, p)?;
+    }
+    Ok(())
+}
+
+/// Samples the cubic or quintic segment from `p` to `knot` at
+/// [`SEGMENT_CHECK_POINTS`] interior points: positions must stay within the
+/// limits, speeds within them plus [`SEGMENT_VELOCITY_TOLERANCE`]. (Knots
+/// that each respect the limits can still ask for a jump between them.)
+fn check_segment(
+    rules: &KnotRules<'_>,
+    index: u32,
+    knot: &Knot,
+    p: &Previous,
+) -> Result<(), Reject> {
+    let k0 = StoredKnot {
+        t_us: p.t_us,
+        q: p.q,
+        qd: p.qd,
+        qdd: p.qdd,
+    };
+    let k1 = StoredKnot::from_knot(
+        knot,
+        rules.interpolation.has_velocity(),
+        rules.interpolation.has_acceleration(),
+    );
+    let dt_s = knot.t_us.saturating_sub(p.t_us) as f32 * 1e-6;
+    let mut at = JointState::default();
+    for i in 1..=SEGMENT_CHECK_POINTS {
+        let tau_s = dt_s * i as f32 / (SEGMENT_CHECK_POINTS + 1) as f32;
+        sample_segment(rules.interpolation, &k0, &k1, tau_s, rules.dof, &mut at);
+        let joints = rules.limits.iter().zip(at.q.iter().zip(&at.qd));
+        for (j, (limit, (&q, &v))) in joints.enumerate().take(rules.dof) {
+            let reject = |code, value, limit| Reject::at(code, index, j as u8, value, limit);
+            if !(q.is_finite() && v.is_finite()) {
+                return Err(reject(ErrorCode::NonFinite, q, f32::NAN));
+            }
+            if q < limit.position_min_rad {
+                return Err(reject(ErrorCode::PositionLimit, q, limit.position_min_rad));
+            }
+            if q > limit.position_max_rad {
+                return Err(reject(ErrorCode::PositionLimit, q, limit.position_max_rad));
+            }
+            let v_max = limit.velocity_max_rad_s * (1.0 + SEGMENT_VELOCITY_TOLERANCE);
+            if v.abs() > v_max {
+                return Err(reject(
+                    ErrorCode::VelocityLimit,
+                    v,
                     limit.velocity_max_rad_s,
                 ));
             }

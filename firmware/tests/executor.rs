@@ -272,6 +272,30 @@ fn a_linear_segment_faster_than_the_limit_is_refused() {
 }
 
 #[test]
+fn a_jump_between_knots_that_each_respect_the_limits_is_refused() {
+    for interpolation in [Interpolation::Cubic, Interpolation::Quintic] {
+        let mut knots = sampled(min_jerk([0.1; 6], 0.5), 500_000, 50_000, interpolation);
+        // Knot 4 keeps its (legal) velocity and acceleration but sits 0.5 rad
+        // off the path: the Hermite segment into it runs at ≈ 15 rad/s.
+        knots[4].q_rad[0] += 0.5;
+        let r = reject_code(&knots, interpolation);
+        assert_eq!(
+            (r.code, r.knot, r.joint),
+            (ErrorCode::VelocityLimit, Some(4), Some(0)),
+            "{interpolation:?}"
+        );
+        assert!(r.value.abs() > std::f32::consts::PI, "{r:?}");
+        // The unchanged trajectory is accepted (the check is not a blanket refusal).
+        let good = sampled(min_jerk([0.1; 6], 0.5), 500_000, 50_000, interpolation);
+        let (mut exec, _) = idle_executor();
+        assert_eq!(
+            send(&mut exec, header(9, interpolation), &good, 2000),
+            Ok(())
+        );
+    }
+}
+
+#[test]
 fn non_finite_values_non_monotonic_times_and_wrong_dof_are_refused() {
     let mut knots = good_knots();
     knots[3].qd_rad_s[2] = f32::NAN;
