@@ -95,12 +95,20 @@ pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robo
         .collect();
     // Walk up from the tip, then reverse into base → tip order.
     let mut path = Vec::new();
+    // A chain visits each joint at most once: more steps than joints means
+    // the parent links form a loop, which is not a tree.
     let mut link = tip_link;
     while link != base_link {
         let joint = by_child.get(link).ok_or_else(|| UrdfError::NotConnected {
             base: base_link.to_string(),
             tip: tip_link.to_string(),
         })?;
+        if path.len() == model.joints.len() {
+            return Err(UrdfError::NotConnected {
+                base: base_link.to_string(),
+                tip: tip_link.to_string(),
+            });
+        }
         path.push(*joint);
         link = joint.parent.link.as_str();
     }
@@ -181,4 +189,33 @@ pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robo
         flange_T_tcp: Isometry3::identity(),
         ur_dh: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parent links that form a loop (l3 ↔ l4) are refused, not walked forever.
+    #[test]
+    fn a_loop_of_parent_links_is_an_error_not_a_hang() {
+        let joint = |name: &str, parent: &str, child: &str| {
+            format!(
+                r#"<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>
+                   <origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/>
+                   <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>"#
+            )
+        };
+        let links: String = ["base_link", "l3", "l4", "tool0"]
+            .iter()
+            .map(|l| format!(r#"<link name="{l}"/>"#))
+            .collect();
+        let text = format!(
+            r#"<robot name="loop">{links}{}{}{}</robot>"#,
+            joint("a", "l4", "l3"),
+            joint("b", "l3", "l4"),
+            joint("c", "l4", "tool0"),
+        );
+        let e = load_urdf_str(&text, "base_link", "tool0").unwrap_err();
+        assert!(matches!(e, UrdfError::NotConnected { .. }), "{e}");
+    }
 }

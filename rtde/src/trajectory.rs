@@ -18,6 +18,7 @@ use thiserror::Error;
 pub const UR_DOF: usize = 6;
 
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct KnotRecord {
     t_s: f64,
     q: Vec<f64>,
@@ -27,7 +28,12 @@ struct KnotRecord {
     qdd: Option<Vec<f64>>,
 }
 
+/// The release as `ballista stream` documents it; the fields this client
+/// does not use (the tool I/O fires at `t_s − lead_s`) are still parsed, so
+/// that a misspelt one is an error rather than silently dropped.
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)] // parsed for validation only
 struct ReleaseRecord {
     t_s: f64,
     /// `q_rad` in the planner's files.
@@ -35,14 +41,49 @@ struct ReleaseRecord {
     q: Vec<f64>,
     #[serde(default)]
     lead_s: Option<f64>,
+    #[serde(default, alias = "qd_rad_s")]
+    qd: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    tolerance_rad: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    mode: Option<serde::de::IgnoredAny>,
 }
 
+/// The file; besides the trajectory's keys, the planners' report fields.
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)] // report fields parsed for validation only
 struct TrajectoryRecord {
     duration_s: f64,
     knots: Vec<KnotRecord>,
     #[serde(default)]
     release: Option<ReleaseRecord>,
+    #[serde(default)]
+    limit_usage: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    gridpoints: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    solve_time_us: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    optimal_duration_s: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    limit_scale: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    flight_time_s: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    landing_error_m: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    phases_s: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    predicted_landing_m: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    release_state: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    release_demo_t_s: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    demo_duration_s: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    stretched: Option<serde::de::IgnoredAny>,
 }
 
 /// What is wrong with a trajectory. Names the knot, joint and field.
@@ -310,6 +351,24 @@ mod tests {
         let s = tr.resample(0.002);
         assert_eq!(s.len(), 501);
         assert!((s[250][0] - 0.125).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_misspelt_key_is_refused_and_the_planners_report_fields_are_not() {
+        let knots = r#""knots": [{"t_s": 0, "q": [0,0,0,0,0,0]}, {"t_s": 1, "q": [0,0,0,0,0,0]}]"#;
+        let release = r#"{"t_s": 0.5, "q_rad": [0,0,0,0,0,0], "qd_rad_s": [0,0,0,0,0,0], "tolerance_rad": 0.05, "lead_s": 0.02}"#;
+        let ok = format!(
+            r#"{{"duration_s": 1.0, {knots}, "release": {release}, "limit_usage": {{}}, "phases_s": [0.5, 0.5]}}"#
+        );
+        assert!(Trajectory::from_json(&ok).is_ok());
+        for bad in [
+            format!(r#"{{"duration_s": 1.0, {knots}, "relase": {release}}}"#),
+            format!(r#"{{"duration_s": 1.0, {knots}, "release": {{"t_s": 0.5, "q": [0,0,0,0,0,0], "lead": 0.02}}}}"#),
+            r#"{"duration_s": 1.0, "knots": [{"t_s": 0, "q": [0,0,0,0,0,0], "qdd_": [0,0,0,0,0,0]}]}"#.to_string(),
+        ] {
+            let e = Trajectory::from_json(&bad).unwrap_err().to_string();
+            assert!(e.contains("unknown field"), "{e}");
+        }
     }
 
     #[test]

@@ -446,6 +446,17 @@ impl MotionCommand {
                 output,
             } => {
                 check_rate(knot_rate_hz)?;
+                if gridpoints > MAX_GRIDPOINTS {
+                    bail!("--gridpoints {gridpoints} must be at most {MAX_GRIDPOINTS}");
+                }
+                if let Some(d) = duration_s {
+                    if !(d.is_finite() && d > 0.0 && d <= MAX_TRAJECTORY_S) {
+                        bail!(
+                            "--duration-s {d:?} must be in (0, {MAX_TRAJECTORY_S:.2}] s \
+                             (the wire protocol's µs clock)"
+                        );
+                    }
+                }
                 let robot = robot.load_optional()?;
                 let text = std::fs::read_to_string(&path)
                     .with_context(|| format!("reading {}", path.display()))?;
@@ -523,9 +534,16 @@ impl MotionCommand {
     }
 }
 
+/// Fastest knot rate the planners write, Hz (the controller's servo rate is 1 kHz).
+const MAX_KNOT_RATE_HZ: f64 = 10_000.0;
+/// Most TOPP-RA gridpoints `plan` accepts.
+const MAX_GRIDPOINTS: usize = 100_000;
+/// Longest trajectory the wire protocol carries, s (u32 µs).
+const MAX_TRAJECTORY_S: f64 = u32::MAX as f64 * 1e-6;
+
 fn check_rate(rate_hz: f64) -> Result<()> {
-    if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        bail!("--knot-rate-hz must be finite and > 0, got {rate_hz}");
+    if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= MAX_KNOT_RATE_HZ) {
+        bail!("--knot-rate-hz must be in (0, {MAX_KNOT_RATE_HZ}], got {rate_hz:?}");
     }
     Ok(())
 }

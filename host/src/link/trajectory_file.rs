@@ -18,11 +18,33 @@ use ballista_shared::{Interpolation, Knot, ReleaseEvent, ReleaseMode};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+/// Keys a TRAJ.json may hold at its top level: the trajectory's, then the
+/// report fields `ballista plan`, `move` and `throw` write beside them.
+pub const TOP_LEVEL_KEYS: [&str; 16] = [
+    "duration_s",
+    "knots",
+    "release",
+    "limit_usage",
+    "gridpoints",
+    "solve_time_us",
+    "optimal_duration_s",
+    "limit_scale",
+    "flight_time_s",
+    "landing_error_m",
+    "phases_s",
+    "predicted_landing_m",
+    "release_state",
+    "release_demo_t_s",
+    "demo_duration_s",
+    "stretched",
+];
+
 /// Release tolerance of the seed system, rad.
 pub const DEFAULT_RELEASE_TOLERANCE_RAD: f64 = 0.05;
 
 /// One knot as written in the file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct KnotRecord {
     /// Time from the trajectory start, s.
     pub t_s: f64,
@@ -58,6 +80,7 @@ pub enum ModeRecord {
 
 /// The release as written in the file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ReleaseRecord {
     /// Planned release instant, s from the trajectory start.
     pub t_s: f64,
@@ -129,6 +152,14 @@ pub enum TrajectoryFileError {
         path: String,
         /// The parser's message, with line and column.
         source: serde_json::Error,
+    },
+    /// A top-level key that is neither the trajectory's nor a planner report field.
+    #[error("{path}: unknown key `{key}` (expected one of {})", TOP_LEVEL_KEYS.join(", "))]
+    UnknownKey {
+        /// The file.
+        path: String,
+        /// The key.
+        key: String,
     },
     /// The file has no knots.
     #[error("trajectory has no knots")]
@@ -301,7 +332,24 @@ impl TrajectoryRecord {
             path: name.clone(),
             source,
         })?;
-        serde_json::from_str(&text)
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|source| TrajectoryFileError::Json {
+                path: name.clone(),
+                source,
+            })?;
+        // A misspelt key must not fall back to a default (a `relase` would
+        // stream a throw that never lets go): besides the trajectory's own
+        // keys only the planners' report fields are allowed at the top.
+        if let Some(key) = value
+            .as_object()
+            .and_then(|m| m.keys().find(|k| !TOP_LEVEL_KEYS.contains(&k.as_str())))
+        {
+            return Err(TrajectoryFileError::UnknownKey {
+                path: name,
+                key: key.clone(),
+            });
+        }
+        serde_json::from_value(value)
             .map_err(|source| TrajectoryFileError::Json { path: name, source })
     }
 
@@ -522,6 +570,37 @@ mod tests {
             (15_000, 5_000, ReleaseMode::Timed)
         );
         assert_eq!(r.tolerance_rad.as_slice(), &[0.05f32, 0.05]);
+    }
+
+    #[test]
+    fn a_misspelt_key_is_refused_naming_it_and_report_fields_pass() {
+        let dir = std::env::temp_dir().join(format!("ballista-traj-keys-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.json");
+        let mut v = serde_json::to_value(record()).unwrap();
+        v["limit_usage"] = serde_json::json!({"velocity": [0.5]});
+        v["phases_s"] = serde_json::json!([0.01, 0.01]);
+        std::fs::write(&path, v.to_string()).unwrap();
+        assert!(TrajectoryRecord::read(&path).is_ok());
+        // `relase` would stream a throw that never lets go.
+        let release = v.as_object_mut().unwrap().remove("release").unwrap();
+        v["relase"] = release.clone();
+        std::fs::write(&path, v.to_string()).unwrap();
+        let e = TrajectoryRecord::read(&path).unwrap_err().to_string();
+        assert!(e.contains("unknown key `relase`"), "{e}");
+        // Inside a knot or the release, too.
+        v.as_object_mut().unwrap().remove("relase");
+        v["release"] = release;
+        v["release"]["lead"] = serde_json::json!(0.02);
+        std::fs::write(&path, v.to_string()).unwrap();
+        let e = TrajectoryRecord::read(&path).unwrap_err().to_string();
+        assert!(e.contains("unknown field `lead`"), "{e}");
+        v["release"].as_object_mut().unwrap().remove("lead");
+        v["knots"][1]["qdd_"] = serde_json::json!([0.0, 0.0]);
+        std::fs::write(&path, v.to_string()).unwrap();
+        let e = TrajectoryRecord::read(&path).unwrap_err().to_string();
+        assert!(e.contains("unknown field `qdd_`"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
