@@ -30,15 +30,33 @@ pub struct ServojArgs {
     /// How far the arm lags the target, s (default: the lookahead time).
     #[arg(long)]
     pub tracking_delay_s: Option<f64>,
+    /// Joint speed limit the setpoints are checked against before anything
+    /// is sent, rad/s: one value for every joint or six (default the UR5e's
+    /// 180°/s; a UR3's wrists take 6.283).
+    #[arg(long, value_delimiter = ',', default_value = "3.141592653589793")]
+    pub joint_speed_limit_rad_s: Vec<f64>,
 }
 
 impl ServojArgs {
     /// Streams `traj` to the robot at `rtde` (`HOST[:PORT]`) and prints the report.
     pub fn stream(&self, traj: &Path, rtde: &str) -> anyhow::Result<Report> {
+        let v = &self.joint_speed_limit_rad_s;
+        let joint_speed_limit_rad_s: [f64; 6] = match v.len() {
+            1 => [v[0]; 6],
+            6 => core::array::from_fn(|j| v[j]),
+            n => anyhow::bail!("--joint-speed-limit-rad-s: give 1 or 6 values, got {n}"),
+        };
+        if let Some(x) = joint_speed_limit_rad_s
+            .iter()
+            .find(|x| !(x.is_finite() && **x > 0.0))
+        {
+            anyhow::bail!("--joint-speed-limit-rad-s {x:?} must be positive");
+        }
         let options = StreamOptions {
             lookahead_s: self.lookahead_s,
             gain: self.gain,
             tracking_delay_s: self.tracking_delay_s,
+            joint_speed_limit_rad_s,
             ..StreamOptions::default()
         };
         let report = stream_rtde(traj, rtde, &options)

@@ -33,6 +33,10 @@ pub struct StreamOptions {
     pub reply_timeout_ms: u64,
     /// Cycles to hold the final setpoint before handing back (settling).
     pub settle_cycles: u32,
+    /// Joint speed limits, rad/s, that the setpoints are checked against
+    /// before connecting (the UR5e's 180°/s on every joint by default);
+    /// positions are checked against ±2π, every UR joint's range.
+    pub joint_speed_limit_rad_s: [f64; 6],
 }
 
 impl Default for StreamOptions {
@@ -44,8 +48,57 @@ impl Default for StreamOptions {
             start_tolerance_rad: 0.05,
             reply_timeout_ms: 2_500,
             settle_cycles: 50,
+            joint_speed_limit_rad_s: [std::f64::consts::PI; 6],
         }
     }
+}
+
+/// Interval at which [`check_limits`] samples the trajectory, s (the
+/// e-series' 500 Hz servo rate, the finest a UR streams at).
+pub const LIMIT_CHECK_DT_S: f64 = 0.002;
+/// Relative excess over a speed limit tolerated between two check samples
+/// (the finite difference of a limit-saturating plan stays well inside).
+pub const SPEED_TOLERANCE: f64 = 0.05;
+
+/// Checks the setpoints the trajectory streams, sampled every
+/// [`LIMIT_CHECK_DT_S`], against ±2π and `speed_limit_rad_s`: the first
+/// violation, before anything is sent. (The serial and TCP controllers check
+/// their knots themselves; servoj would follow whatever it is given.)
+pub fn check_limits(
+    trajectory: &Trajectory,
+    speed_limit_rad_s: &[f64; 6],
+) -> Result<(), StreamError> {
+    let q_max = std::f64::consts::TAU;
+    let samples = trajectory.resample(LIMIT_CHECK_DT_S);
+    let mut previous: Option<&[f64; 6]> = None;
+    for (k, q) in samples.iter().enumerate() {
+        let t_s = k as f64 * LIMIT_CHECK_DT_S;
+        for j in 0..6 {
+            if q[j].abs() > q_max {
+                return Err(StreamError::Limit {
+                    t_s,
+                    joint: j,
+                    quantity: "position",
+                    value: q[j],
+                    limit: q_max,
+                });
+            }
+            if let Some(p) = previous {
+                let v = (q[j] - p[j]) / LIMIT_CHECK_DT_S;
+                if v.abs() > speed_limit_rad_s[j] * (1.0 + SPEED_TOLERANCE) {
+                    return Err(StreamError::Limit {
+                        t_s,
+                        joint: j,
+                        quantity: "speed",
+                        value: v,
+                        limit: speed_limit_rad_s[j],
+                    });
+                }
+            }
+        }
+        previous = Some(q);
+    }
+    Ok(())
 }
 
 /// The release as the controller executed it.
@@ -119,6 +172,23 @@ pub enum StreamError {
     /// Options out of range.
     #[error("option {0}")]
     Options(String),
+    /// The streamed setpoints would leave the arm's limits.
+    #[error(
+        "the setpoint at t = {t_s:.3} s asks joint {joint} for {quantity} {value:?}, \
+         beyond the limit {limit}; nothing was sent"
+    )]
+    Limit {
+        /// Time of the setpoint, s.
+        t_s: f64,
+        /// Joint (0-based).
+        joint: usize,
+        /// `position` (rad) or `speed` (rad/s).
+        quantity: &'static str,
+        /// The value asked for.
+        value: f64,
+        /// The limit.
+        limit: f64,
+    },
     /// The robot is not in a state to move.
     #[error("the robot is not ready to move: {0}")]
     NotReady(String),
@@ -360,6 +430,7 @@ pub async fn stream_trajectory(
             "tracking_delay_s {delay_s} must be ≥ 0"
         )));
     }
+    check_limits(trajectory, &options.joint_speed_limit_rad_s)?;
     let stream = TcpStream::connect(addr)
         .await
         .map_err(|source| StreamError::Connect {
@@ -575,6 +646,50 @@ pub fn stream_rtde(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn setpoints_beyond_the_limits_are_refused_before_connecting() {
+        let traj = |q1: f64, t1: f64| {
+            Trajectory::from_json(&format!(
+                r#"{{"duration_s": {t1}, "knots": [{{"t_s": 0, "q": [0,0,0,0,0,0]}}, {{"t_s": {t1}, "q": [{q1},0,0,0,0,0]}}]}}"#
+            ))
+            .unwrap()
+        };
+        let limit = [std::f64::consts::PI; 6];
+        // 1 rad in 1 s is fine; 3 rad in 0.5 s is 6 rad/s; 7 rad is past 2π.
+        assert!(check_limits(&traj(1.0, 1.0), &limit).is_ok());
+        match check_limits(&traj(3.0, 0.5), &limit) {
+            Err(StreamError::Limit {
+                joint: 0,
+                quantity: "speed",
+                value,
+                ..
+            }) => {
+                assert!((value - 6.0).abs() < 1e-6, "{value}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            check_limits(&traj(7.0, 10.0), &limit),
+            Err(StreamError::Limit {
+                quantity: "position",
+                ..
+            })
+        ));
+        // The stream refuses before it tries to connect (port 1 is closed).
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let e = rt
+            .block_on(stream_trajectory(
+                "127.0.0.1:1",
+                &traj(3.0, 0.5),
+                &StreamOptions::default(),
+            ))
+            .unwrap_err();
+        assert!(matches!(e, StreamError::Limit { .. }), "{e}");
+    }
 
     #[test]
     fn addresses_default_to_port_30004() {
