@@ -526,3 +526,62 @@ fn parallel_grasps_from_boxes_are_checked_against_the_bin_walls() {
         "{walled}"
     );
 }
+
+/// Motion and link arguments out of range are refused before any work,
+/// naming the flag (they used to panic, hang, wrap or be ignored).
+#[test]
+fn motion_and_link_arguments_out_of_range_are_refused() {
+    let f = "0,-1.57,1.57,-1.57,-1.57,0";
+    for (args, needle) in [
+        (
+            vec![
+                "move",
+                "--robot",
+                "ur5e",
+                "--from",
+                f,
+                "--to",
+                f,
+                "--knot-rate-hz",
+                "1e308",
+            ],
+            "--knot-rate-hz must be in (0, 10000]",
+        ),
+        (
+            vec![
+                "move",
+                "--robot",
+                "ur5e",
+                "--from",
+                f,
+                "--to",
+                f,
+                "--standoff-m",
+                "0.1",
+            ],
+            "--standoff-m applies to --to-pose only",
+        ),
+        (
+            vec![
+                "sim",
+                "--tcp",
+                "0",
+                "--q0",
+                "0,-1.57,9,-1.57,-1.57,0",
+                "--duration-s",
+                "1",
+            ],
+            "--q0: joint 2 at 9 rad is outside",
+        ),
+        (
+            vec!["sim", "--tcp", "0", "--duration-s", "inf"],
+            "--duration-s inf must be in",
+        ),
+        (
+            vec!["stream", "t.json", "--tcp", "127.0.0.1:1", "--lead-ms", "0"],
+            "--lead-ms 0 must be 1..=60000",
+        ),
+    ] {
+        fails_with(&args, needle);
+    }
+}

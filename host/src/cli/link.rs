@@ -129,6 +129,9 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
         args.servoj.stream(&args.trajectory, addr)?;
         return Ok(());
     }
+    if args.lead_ms == 0 || args.lead_ms > MAX_LEAD_MS {
+        anyhow::bail!("--lead-ms {} must be 1..={MAX_LEAD_MS}", args.lead_ms);
+    }
     let record = TrajectoryRecord::read(&args.trajectory)?;
     let trajectory = record
         .to_stream()
@@ -192,7 +195,8 @@ pub fn print_summary(report: &StreamReport) {
         Some(StreamOutcome::StoppedByController(e)) => {
             println!("controller stopped the trajectory: {e:?}")
         }
-        Some(StreamOutcome::Failed(e)) => println!("failed: {e}"),
+        // The error itself is the command's error message (printed once, on stderr).
+        Some(StreamOutcome::Failed(_)) => println!("failed"),
         None => println!("unfinished"),
     }
     if let Some(e) = report.release_fired() {
@@ -259,6 +263,11 @@ fn ctrl_c_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     flag
 }
 
+/// Longest `sim --duration-s`, s (a week).
+const MAX_SIM_DURATION_S: f64 = 7.0 * 86_400.0;
+/// Longest `stream --lead-ms`, ms.
+const MAX_LEAD_MS: u64 = 60_000;
+
 fn sim(args: SimArgs) -> anyhow::Result<()> {
     use ballista_hil::cell::{CellConfig, SimulatedCell};
     use ballista_hil::link::{PtyPort, TcpLoopback};
@@ -267,6 +276,11 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
     let q0 = parse_list(&args.q0, 6, "--q0")?;
     if !args.ground_z_m.is_finite() {
         anyhow::bail!("--ground-z-m must be finite, got {}", args.ground_z_m);
+    }
+    if let Some(d) = args.duration_s {
+        if !(d.is_finite() && d > 0.0 && d <= MAX_SIM_DURATION_S) {
+            anyhow::bail!("--duration-s {d:?} must be in (0, {MAX_SIM_DURATION_S}] s");
+        }
     }
     let mut cell_config = CellConfig {
         record_every_ticks: 0,
@@ -282,6 +296,15 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
         l.jerk_max_rad_s3 = 10.0 * l.acceleration_max_rad_s2;
     }
     let robot = crate::link::demo::demo_robot(&cell_config);
+    for (j, (q, (lo, hi))) in q0
+        .iter()
+        .zip(robot.limits.lower_rad.iter().zip(&robot.limits.upper_rad))
+        .enumerate()
+    {
+        if !(lo..=hi).contains(&q) {
+            anyhow::bail!("--q0: joint {j} at {q} rad is outside the arm's [{lo:.4}, {hi:.4}] rad");
+        }
+    }
     if let Some(addr) = args.rtde.rtde {
         let arm = ballista_rtde::cli::SimulatedArm {
             q0_rad: core::array::from_fn(|j| q0[j]),

@@ -269,12 +269,43 @@ fn matrix_rows(t: &Isometry3<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Writes `bytes` to `path` in full or not at all: into a hidden file
+/// beside it, renamed over `path` once written and flushed, so a failed
+/// write (a full disk) leaves the previous file as it was.
+fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    // Not a regular file (a device such as /dev/stdout, a pipe, a folder):
+    // written as it is, never replaced.
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+        return std::fs::write(path, bytes);
+    }
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file name"))?;
+    let partial = path.with_file_name(format!(
+        ".{}.partial-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut f = std::fs::File::create(&partial)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&partial, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    result
+}
+
 fn emit<T: Serialize>(value: &T, output: Option<&Path>, summary: &str) -> Result<()> {
     match output {
         Some(path) => {
             // Files stay compact: a trajectory has thousands of knots.
             let json = serde_json::to_string(value)?;
-            std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+            write_whole(path, json.as_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
             println!("{summary} → {}", path.display());
         }
         None => println!("{}", serde_json::to_string_pretty(value)?),
@@ -331,6 +362,9 @@ impl MotionCommand {
             } => {
                 let robot = robot.load()?;
                 check_rate(knot_rate_hz)?;
+                if standoff_m.is_some() && to_pose.is_none() {
+                    bail!("--standoff-m applies to --to-pose only");
+                }
                 let from = parse_joints(&from, "--from")?;
                 let m = match (to, to_pose) {
                     (Some(to), None) => {
