@@ -278,8 +278,8 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
         anyhow::bail!("--ground-z-m must be finite, got {}", args.ground_z_m);
     }
     if let Some(d) = args.duration_s {
-        if !(d.is_finite() && d > 0.0 && d <= MAX_SIM_DURATION_S) {
-            anyhow::bail!("--duration-s {d:?} must be in (0, {MAX_SIM_DURATION_S}] s");
+        if !(d.is_finite() && (0.0..=MAX_SIM_DURATION_S).contains(&d)) {
+            anyhow::bail!("--duration-s {d:?} must be in [0, {MAX_SIM_DURATION_S}] s");
         }
     }
     let mut cell_config = CellConfig {
