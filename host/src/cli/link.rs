@@ -178,7 +178,14 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
     log.finish()
         .with_context(|| format!("writing {}", args.log.display()))?;
     print_summary(&report);
+    let planned_release = record.release.is_some();
     match report.outcome {
+        Some(StreamOutcome::Completed) if planned_release && report.release_fired().is_none() => {
+            Err(anyhow::anyhow!(
+                "the trajectory completed but its planned release did not fire \
+                 (the arm was not within the release tolerance at its instant)"
+            ))
+        }
         Some(StreamOutcome::Failed(e)) => Err(e.into()),
         Some(StreamOutcome::StoppedByController(event)) => Err(anyhow::anyhow!(
             "the controller stopped the trajectory: {event:?}"

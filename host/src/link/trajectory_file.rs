@@ -428,12 +428,52 @@ impl TrajectoryRecord {
             None => None,
             Some(r) => Some(release_event(r, dof, last_s)?),
         };
+        if let (Some(r), Some(e)) = (&self.release, &release) {
+            self.check_release_on_path(r, e)?;
+        }
         Ok(StreamTrajectory {
             dof,
             interpolation,
             knots,
             release,
         })
+    }
+
+    /// The release's `q` must lie on the trajectory at its `t_s`, within its
+    /// tolerance: the controller fires only there, so a `q` off the path
+    /// would be a throw that never lets go. (The path between knots is
+    /// taken as linear; at planner knot rates that differs from the
+    /// controller's spline by micro-radians.)
+    fn check_release_on_path(
+        &self,
+        r: &ReleaseRecord,
+        e: &ReleaseEvent,
+    ) -> Result<(), TrajectoryFileError> {
+        let after = self
+            .knots
+            .iter()
+            .position(|k| k.t_s >= r.t_s)
+            .unwrap_or(self.knots.len() - 1);
+        let before = after.saturating_sub(1);
+        let (k0, k1) = (&self.knots[before], &self.knots[after]);
+        let span = k1.t_s - k0.t_s;
+        let w = if span > 0.0 {
+            (r.t_s - k0.t_s) / span
+        } else {
+            1.0
+        };
+        for (j, (q, tol)) in r.q.iter().zip(e.tolerance_rad.iter()).enumerate() {
+            let on_path = k0.q[j] + w * (k1.q[j] - k0.q[j]);
+            let off = (q - on_path).abs();
+            if off > f64::from(*tol) {
+                return Err(TrajectoryFileError::Release(format!(
+                    "q joint {j} is {off:.4} rad from the trajectory at t_s {} s, \
+                     beyond its tolerance {tol} rad: it would never fire",
+                    r.t_s
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// Writes the file as pretty JSON.
@@ -553,6 +593,22 @@ mod tests {
                 mode: None,
             }),
         }
+    }
+
+    #[test]
+    fn a_release_off_the_path_is_refused_as_one_that_would_never_fire() {
+        // At t = 0.015 s the path is at q0 = 0.15; 0.04 rad off passes the
+        // default 0.05 rad tolerance, 0.3 rad does not.
+        let mut r = record();
+        r.release.as_mut().unwrap().q[0] = 0.19;
+        assert!(r.to_stream().is_ok());
+        r.release.as_mut().unwrap().q[0] = 0.45;
+        let e = r.to_stream().unwrap_err().to_string();
+        assert!(
+            e.contains("q joint 0 is 0.3000 rad from the trajectory"),
+            "{e}"
+        );
+        assert!(e.contains("never fire"), "{e}");
     }
 
     #[test]
