@@ -322,6 +322,8 @@ fn preprocess(a: PreprocessArgs) -> Result<()> {
     let mut demos = Vec::new();
     let mut summaries = Vec::new();
     let mut rejected = Vec::new();
+    // Figures are drawn once the data set is written, so a failure leaves neither.
+    let mut figures = Vec::new();
     for (k, path) in a.raw.iter().enumerate() {
         let rec = Recording::read_any(path, a.motive_up)?;
         let out = preprocess_recording(&rec, &cfg, demos.len())?;
@@ -334,8 +336,7 @@ fn preprocess(a: PreprocessArgs) -> Result<()> {
             } else {
                 plot.clone()
             };
-            crate::plot::preprocessing_figure(&out, cfg.rate_hz, &p)?;
-            println!("figure: {}", p.display());
+            figures.push((out.clone(), p));
         }
         println!(
             "{}: {} observations, {} demonstrations, {} rejected",
@@ -367,6 +368,10 @@ fn preprocess(a: PreprocessArgs) -> Result<()> {
         demos,
     };
     ds.write(&a.output)?;
+    for (out, p) in &figures {
+        crate::plot::preprocessing_figure(out, ds.summary.rate_hz, p)?;
+        println!("figure: {}", p.display());
+    }
     let tx: Vec<f64> = ds.demos.iter().map(|d| d.target_m.x).collect();
     println!(
         "wrote {n} demonstrations to {} (target x {:.2}–{:.2} m, {:.0}–{:.0} samples)",

@@ -249,20 +249,54 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    /// Writes `dataset.json` and one CSV per demonstration into `dir` (created if missing).
+    /// Writes `dataset.json` and one CSV per demonstration into `dir`,
+    /// which must not exist or be empty (another data set's files would
+    /// mix with these). All or nothing: when a write fails, the files
+    /// already written are removed again, and `dir` too if this created it.
     pub fn write(&self, dir: &Path) -> Result<(), DatasetError> {
+        let existed = match std::fs::read_dir(dir) {
+            Ok(mut entries) => {
+                if entries.next().is_some() {
+                    return Err(io(dir)(std::io::Error::new(
+                        std::io::ErrorKind::AlreadyExists,
+                        "the output folder is not empty (choose a new one)",
+                    )));
+                }
+                true
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
+            Err(e) => return Err(io(dir)(e)),
+        };
         std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let mut written = Vec::new();
+        let result = self.write_files(dir, &mut written);
+        if result.is_err() {
+            // Best effort: the error that stopped the writing is what matters.
+            for path in &written {
+                let _ = std::fs::remove_file(path);
+            }
+            if !existed {
+                let _ = std::fs::remove_dir(dir);
+            }
+        }
+        result
+    }
+
+    fn write_files(&self, dir: &Path, written: &mut Vec<PathBuf>) -> Result<(), DatasetError> {
+        let json_path = dir.join("dataset.json");
+        let json =
+            serde_json::to_string_pretty(&self.summary).map_err(|source| DatasetError::Json {
+                path: json_path.clone(),
+                source,
+            })?;
         for (d, s) in self.demos.iter().zip(&self.summary.demos) {
             let path = dir.join(&s.file);
             std::fs::write(&path, d.to_csv()).map_err(io(&path))?;
+            written.push(path);
         }
-        let path = dir.join("dataset.json");
-        let json =
-            serde_json::to_string_pretty(&self.summary).map_err(|source| DatasetError::Json {
-                path: path.clone(),
-                source,
-            })?;
-        std::fs::write(&path, json).map_err(io(&path))
+        std::fs::write(&json_path, json).map_err(io(&json_path))?;
+        written.push(json_path);
+        Ok(())
     }
 
     /// Reads a data set directory.
@@ -329,5 +363,61 @@ mod tests {
             e.to_string(),
             "demo_000.csv:3: column `x` is not a finite number: `x`"
         );
+    }
+
+    fn two_demo_set(second_file: &str) -> Dataset {
+        let demo = |name: &str| Demonstration {
+            name: name.into(),
+            rate_hz: 100.0,
+            target_m: Vector3::new(1.6, 0.15, -1.0),
+            states: (0..3)
+                .map(|i| State {
+                    position_m: Vector3::new(i as f64 * 0.1, 0.0, 0.0),
+                    orientation: UnitQuaternion::identity(),
+                    release: if i == 2 { 1.0 } else { 0.0 },
+                })
+                .collect(),
+        };
+        let summary = |name: &str, file: &str| DemoSummary {
+            name: name.into(),
+            file: file.into(),
+            source: "s.csv".into(),
+            start_time_s: 0.0,
+            samples: 3,
+            release_sample: 2,
+            target_m: [1.6, 0.15, -1.0],
+            origin_m: [0.0; 3],
+        };
+        Dataset {
+            summary: DatasetSummary {
+                rate_hz: 100.0,
+                config: crate::preprocess::PreprocessConfig::default(),
+                demos: vec![
+                    summary("demo_000", "demo_000.csv"),
+                    summary("demo_001", second_file),
+                ],
+                rejected: Vec::new(),
+            },
+            demos: vec![demo("demo_000"), demo("demo_001")],
+        }
+    }
+
+    #[test]
+    fn a_data_set_is_written_whole_into_a_new_or_empty_folder_only() {
+        let root = std::env::temp_dir().join(format!("ballista-ds-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let out = root.join("ds");
+        two_demo_set("demo_001.csv").write(&out).unwrap();
+        assert_eq!(Dataset::read(&out).unwrap().demos.len(), 2);
+        // A second data set does not mix into the first.
+        let e = two_demo_set("demo_001.csv").write(&out).unwrap_err();
+        assert!(e.to_string().contains("not empty"), "{e}");
+        // A write that fails half-way (the second file cannot be created)
+        // leaves nothing behind.
+        let broken = root.join("broken");
+        assert!(two_demo_set("missing/demo_001.csv").write(&broken).is_err());
+        assert!(!broken.exists());
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
