@@ -8,7 +8,9 @@
 //!   measured functions:
 //!   `valgrind --tool=callgrind --toggle-collect='*measured_executor_ticks*'
 //!   target/release/deps/tick-* --once` (and likewise
-//!   `*measured_controller_ticks*`); Ir divided by [`TICKS`].
+//!   `*measured_controller_ticks*`); Ir divided by [`TICKS`]. Knot ingestion
+//!   (validation, segment check, buffering): `*measured_knot_ingestion*`,
+//!   Ir divided by the 256 knots.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -197,10 +199,29 @@ fn controller_ticks(
     }
 }
 
+/// Validates and buffers the 256 knots of [`knots`] (64 frames of 4) into
+/// a fresh executor: the cost of ingestion per knot, segment check included.
+#[inline(never)]
+fn measured_knot_ingestion(exec: &mut Executor, messages: Vec<HostMessage>) {
+    for msg in messages {
+        black_box(exec.handle(0, black_box(msg), 0)).unwrap();
+    }
+}
+
 fn main() {
     let once = std::env::args().any(|a| a == "--once");
     let (mut exec, mut m, mut now) = running_executor();
     if once {
+        let mut fresh = Executor::new(ControllerConfig::ur5e_default());
+        fresh.tick(
+            0,
+            &Measured {
+                q_rad: joint_vector(&HOME),
+                qd_rad_s: joint_vector(&[0.0; 6]),
+            },
+        );
+        measured_knot_ingestion(&mut fresh, messages());
+        assert_eq!(fresh.stats().faults, 0);
         measured_executor_ticks(&mut exec, &mut m, &mut now);
         assert_eq!(exec.stats().faults, 0);
         let (mut ctrl, mut host, mut m, mut now) = running_controller();

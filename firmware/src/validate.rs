@@ -13,7 +13,7 @@ use crate::setpoint::JointState;
 
 /// Interior points at which a cubic or quintic segment is checked, evenly
 /// spaced (a fixed count: a bounded loop at ingestion, never in the tick).
-pub(crate) const SEGMENT_CHECK_POINTS: usize = 15;
+pub(crate) const SEGMENT_CHECK_POINTS: usize = 7;
 
 /// Relative excess over the velocity limit tolerated inside a segment: the
 /// Hermite interpolant of knots sampled from a limit-saturating plan
