@@ -14,6 +14,9 @@ use clap::Args;
 use crate::hil_plant::HilPlant;
 use crate::server::{RtdeServer, ServerConfig};
 use crate::sim::SimulatedUr;
+
+/// Controller version `ballista sim --rtde` reports unless told otherwise.
+pub const DEFAULT_CONTROLLER_VERSION: &str = "5.15.0.0";
 use crate::stream::{stream_rtde, Report, StreamOptions};
 use crate::variables::ControllerVersion;
 
@@ -109,9 +112,10 @@ pub struct SimRtdeArgs {
     /// Allow a non-loopback RTDE address.
     #[arg(long, requires = "rtde")]
     pub allow_remote: bool,
-    /// Controller version the simulated UR reports, MAJOR.MINOR[.BUGFIX[.BUILD]].
-    #[arg(long, default_value = "5.15.0.0")]
-    pub controller_version: String,
+    /// Controller version the simulated UR reports, MAJOR.MINOR[.BUGFIX[.BUILD]]
+    /// (with --rtde; default 5.15.0.0).
+    #[arg(long, requires = "rtde")]
+    pub controller_version: Option<String>,
 }
 
 /// What the simulated UR runs over: its arm, gripper and object.
@@ -141,10 +145,14 @@ impl SimRtdeArgs {
         arm: SimulatedArm,
         duration_s: Option<f64>,
     ) -> anyhow::Result<()> {
-        let version = ControllerVersion::parse(&self.controller_version).with_context(|| {
+        let text = self
+            .controller_version
+            .as_deref()
+            .unwrap_or(DEFAULT_CONTROLLER_VERSION);
+        let version = ControllerVersion::parse(text).with_context(|| {
             format!(
                 "controller version {:?} is not MAJOR.MINOR[.BUGFIX[.BUILD]]",
-                self.controller_version
+                text
             )
         })?;
         if let Some(j) = arm.q0_rad.iter().position(|q| !q.is_finite()) {

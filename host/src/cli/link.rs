@@ -96,14 +96,14 @@ pub struct StreamArgs {
     /// Controller address.
     #[command(flatten)]
     pub port: PortArgs,
-    /// Serial line rate, bit/s (ignored by USB CDC and PTYs).
-    #[arg(long, default_value_t = 115_200)]
+    /// Serial line rate, bit/s (ignored by USB CDC and PTYs; not with --rtde).
+    #[arg(long, default_value_t = 115_200, conflicts_with = "rtde")]
     pub baud: u32,
-    /// Trajectory time kept buffered on the controller ahead of execution, ms.
-    #[arg(long, default_value_t = 200)]
+    /// Trajectory time kept buffered on the controller ahead of execution, ms (not with --rtde).
+    #[arg(long, default_value_t = 200, conflicts_with = "rtde")]
     pub lead_ms: u64,
-    /// JSON-lines log of telemetry and events.
-    #[arg(long, default_value = "stream-log.jsonl")]
+    /// JSON-lines log of telemetry and events (not with --rtde).
+    #[arg(long, default_value = "stream-log.jsonl", conflicts_with = "rtde")]
     pub log: PathBuf,
     /// Do not draw the progress bar.
     #[arg(long)]
@@ -142,13 +142,17 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
     };
     let duration_us = trajectory.duration_us();
     let mut streamer = Streamer::new(trajectory, options, rand::random());
-    let log_file = std::fs::File::create(&args.log)
-        .with_context(|| format!("cannot create log {}", args.log.display()))?;
-    let mut log = JsonLinesLog::new(std::io::BufWriter::new(log_file));
+    // The log is created once the controller is reached, so a failed
+    // connection leaves no empty log behind.
+    let create_log = || -> anyhow::Result<JsonLinesLog<std::io::BufWriter<std::fs::File>>> {
+        let log_file = std::fs::File::create(&args.log)
+            .with_context(|| format!("cannot create log {}", args.log.display()))?;
+        Ok(JsonLinesLog::new(std::io::BufWriter::new(log_file)))
+    };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let report = runtime.block_on(async {
+    let (report, log) = runtime.block_on(async {
         let stop = async {
             // Ctrl-C asks for a controlled stop; a failing handler never fires.
             if tokio::signal::ctrl_c().await.is_err() {
@@ -156,21 +160,28 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
             }
         };
         let mut progress = ProgressDisplay::new(duration_us);
-        let mut observers: Vec<&mut dyn StreamObserver> = vec![&mut log];
-        if !args.quiet {
-            observers.push(&mut progress);
-        }
-        let mut tee = Tee(observers);
         if let Some(path) = &args.port.port {
             let serial = client::open_serial(path, args.baud)
                 .with_context(|| format!("cannot open serial port {path}"))?;
-            Ok::<_, anyhow::Error>(client::run(serial, &mut streamer, stop, &mut tee).await)
+            let mut log = create_log()?;
+            let mut observers: Vec<&mut dyn StreamObserver> = vec![&mut log];
+            if !args.quiet {
+                observers.push(&mut progress);
+            }
+            let report = client::run(serial, &mut streamer, stop, &mut Tee(observers)).await;
+            Ok::<_, anyhow::Error>((report, log))
         } else if let Some(addr) = &args.port.tcp {
             let tcp = tokio::net::TcpStream::connect(addr)
                 .await
                 .with_context(|| format!("cannot connect to {addr}"))?;
             tcp.set_nodelay(true)?;
-            Ok(client::run(tcp, &mut streamer, stop, &mut tee).await)
+            let mut log = create_log()?;
+            let mut observers: Vec<&mut dyn StreamObserver> = vec![&mut log];
+            if !args.quiet {
+                observers.push(&mut progress);
+            }
+            let report = client::run(tcp, &mut streamer, stop, &mut Tee(observers)).await;
+            Ok((report, log))
         } else {
             anyhow::bail!("give --port PATH or --tcp HOST:PORT")
         }
@@ -281,6 +292,11 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
     use ballista_hil::serve::{serve, TcpServer};
     use std::io::Write;
     let q0 = parse_list(&args.q0, 6, "--q0")?;
+    if args.rtde.rtde.is_none()
+        && (args.rtde.controller_version.is_some() || args.rtde.allow_remote)
+    {
+        anyhow::bail!("--controller-version and --allow-remote apply to --rtde only");
+    }
     if !args.ground_z_m.is_finite() {
         anyhow::bail!("--ground-z-m must be finite, got {}", args.ground_z_m);
     }

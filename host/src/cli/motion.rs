@@ -59,6 +59,11 @@ impl RobotArgs {
             None => Ok(robot),
             Some(t) => {
                 let v = parse_list(t, 6, "--tool")?;
+                // A tool is centimetres to a metre or two long: far beyond
+                // that the forward kinematics lose all precision.
+                if let Some(x) = v[..3].iter().find(|x| x.abs() > 10.0) {
+                    bail!("--tool: offset {x:?} m is beyond ±10 m");
+                }
                 Ok(robot.with_tool(tool_from_xyz_rpy([v[0], v[1], v[2]], [v[3], v[4], v[5]])))
             }
         }
@@ -147,9 +152,9 @@ pub enum MotionCommand {
         /// Quadratic drag coefficient k in 1/m (a = g − k|v|v).
         #[arg(long, default_value_t = 0.0)]
         drag_per_m: f64,
-        /// Landing plane height for --csv throws, m.
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        ground_z_m: f64,
+        /// Landing plane height for --csv throws, m (default 0; with --target, the target's z is the plane).
+        #[arg(long, allow_hyphen_values = true, requires = "csv")]
+        ground_z_m: Option<f64>,
         /// Knot rate in Hz.
         #[arg(long, default_value_t = 500.0)]
         knot_rate_hz: f64,
@@ -413,6 +418,11 @@ impl MotionCommand {
                     drag_per_m,
                     ..Flight::default()
                 };
+                if ground_z_m.is_some() && csv.is_none() {
+                    bail!(
+                        "--ground-z-m applies to --csv throws only (a --target sets its own plane)"
+                    );
+                }
                 match (target, csv) {
                     (Some(t), None) => {
                         let t = parse_list(&t, 3, "--target")?;
@@ -445,7 +455,7 @@ impl MotionCommand {
                             .with_context(|| format!("{}", path.display()))?;
                         let settings = CsvThrowSettings {
                             flight,
-                            ground_z_m,
+                            ground_z_m: ground_z_m.unwrap_or(0.0),
                             knot_rate_hz,
                             lead_s: latency_s,
                             ..CsvThrowSettings::default()
