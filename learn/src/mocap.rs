@@ -83,7 +83,19 @@ pub enum MocapError {
         /// Offending text.
         value: String,
     },
-    /// The body name is empty.
+    /// A position coordinate beyond any capture volume.
+    #[error("{path}:{line}: column `{column}` holds {value:?} m, beyond ±{MAX_POSITION_M} m")]
+    Position {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: usize,
+        /// Column name.
+        column: String,
+        /// The coordinate, metres.
+        value: f64,
+    },
+    /// A row without a body name.
     #[error("{path}:{line}: empty body name")]
     EmptyBody {
         /// File.
@@ -137,6 +149,28 @@ fn number(path: &Path, line: usize, column: &str, text: &str) -> Result<f64, Moc
         });
     }
     Ok(value)
+}
+
+/// Largest position coordinate a recording may hold, metres: any capture
+/// volume fits inside; beyond it a value is a corrupt or mistyped cell.
+pub const MAX_POSITION_M: f64 = 1000.0;
+
+/// Refuses a position beyond ±[`MAX_POSITION_M`], naming its column.
+fn position(
+    path: &Path,
+    line: usize,
+    columns: [&str; 3],
+    p_m: Vector3<f64>,
+) -> Result<Vector3<f64>, MocapError> {
+    match p_m.iter().position(|v| v.abs() > MAX_POSITION_M) {
+        None => Ok(p_m),
+        Some(k) => Err(MocapError::Position {
+            path: path.to_path_buf(),
+            line,
+            column: columns[k].to_string(),
+            value: p_m[k],
+        }),
+    }
 }
 
 fn unit_quaternion(
@@ -238,10 +272,16 @@ impl Recording {
             for (k, slot) in v.iter_mut().enumerate() {
                 *slot = number(path, line, columns[k + 2], fields[k + 2])?;
             }
+            let position_m = position(
+                path,
+                line,
+                [columns[2], columns[3], columns[4]],
+                Vector3::new(v[0], v[1], v[2]),
+            )?;
             observations.push(Observation {
                 time_s,
                 body,
-                position_m: Vector3::new(v[0], v[1], v[2]),
+                position_m,
                 orientation: unit_quaternion(path, line, [v[3], v[4], v[5], v[6]])?,
             });
         }
@@ -473,7 +513,12 @@ impl Recording {
                     v[k] = number(path, line, &format!("{} {}", b.name, names[k]), cells[k])?;
                 }
                 let orientation = unit_quaternion(path, line, [v[0], v[1], v[2], v[3]])?;
-                let position = Vector3::new(v[4], v[5], v[6]) * scale_m;
+                let position = position(
+                    path,
+                    line,
+                    ["position X", "position Y", "position Z"],
+                    Vector3::new(v[4], v[5], v[6]) * scale_m,
+                )?;
                 observations.push(Observation {
                     time_s,
                     body: b.name.clone(),
@@ -585,6 +630,16 @@ mod tests {
         let again = Recording::parse_raw(p(), &rec.to_raw_csv()).unwrap();
         assert_eq!(again.observations.len(), 2);
         assert!((again.observations[1].position_m - Vector3::new(1.0, 2.0, 3.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_position_beyond_any_capture_volume_names_line_and_column() {
+        let text = "time_s,body,x,y,z,qx,qy,qz,qw\n0.0,E,0,0,0,0,0,0,1\n0.1,E,0,0,1e307,0,0,0,1\n";
+        let e = Recording::parse_raw(p(), text).unwrap_err().to_string();
+        assert!(
+            e.contains(":3: column `z` holds 1e307 m, beyond ±1000 m"),
+            "{e}"
+        );
     }
 
     #[test]

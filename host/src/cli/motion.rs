@@ -257,9 +257,12 @@ fn parse_joints(text: &str, what: &str) -> Result<Joints> {
 
 fn parse_pose(text: &str, what: &str) -> Result<Isometry3<f64>> {
     let v = parse_list(text, 7, what)?;
+    if let Some(x) = v[..3].iter().find(|x| x.abs() > 100.0) {
+        bail!("{what}: position {x:?} m is beyond ±100 m of the base");
+    }
     let q = Quaternion::new(v[6], v[3], v[4], v[5]);
-    if q.norm() < 1e-9 {
-        bail!("{what}: quaternion has zero length");
+    if !(q.norm().is_finite() && q.norm() >= 1e-9) {
+        bail!("{what}: quaternion norm {:?} is not a rotation", q.norm());
     }
     Ok(Isometry3::from_parts(
         Translation3::new(v[0], v[1], v[2]),

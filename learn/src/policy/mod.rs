@@ -240,7 +240,8 @@ impl Policy {
         let weights = dir.join(WEIGHTS_FILE);
         varmap
             .load(&weights)
-            .map_err(candle_err(format!("reading {}", weights.display())))?;
+            // Candle's error names the file itself.
+            .map_err(candle_err("reading the policy weights"))?;
         Self::new(file, varmap)
     }
 
