@@ -617,6 +617,18 @@ fn motion_and_link_arguments_out_of_range_are_refused() {
         ),
         (
             vec![
+                "move",
+                "--robot",
+                "ur5e",
+                "--from",
+                f,
+                "--to-pose",
+                "0.4,0.1,0.3,1e308,0,0,1",
+            ],
+            "--to-pose: quaternion norm inf is not a rotation",
+        ),
+        (
+            vec![
                 "stream",
                 "t.json",
                 "--rtde",
