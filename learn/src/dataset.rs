@@ -106,6 +106,14 @@ pub enum DatasetError {
         /// Cause.
         source: serde_json::Error,
     },
+    /// `dataset.json` parsed but disagrees with itself or its files.
+    #[error("{path}: {reason}")]
+    Invalid {
+        /// `dataset.json`.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// A data set without demonstrations.
     #[error("{path}: data set has no demonstrations")]
     Empty {
@@ -191,7 +199,7 @@ impl Demonstration {
         }
         let columns: Vec<&str> = DEMO_HEADER.split(',').collect();
         let mut states = Vec::new();
-        let mut target = None;
+        let mut target: Option<Vector3<f64>> = None;
         for (i, l) in lines {
             let line = i + 1;
             if l.trim().is_empty() {
@@ -222,12 +230,24 @@ impl Demonstration {
             if q.norm() < 1e-9 {
                 return Err(err(line, "orientation quaternion has zero norm".into()));
             }
+            if !(0.0..=1.0).contains(&v[9]) {
+                return Err(err(line, format!("release {} must lie in [0, 1]", v[9])));
+            }
+            let row_target = Vector3::new(v[10], v[11], v[12]);
+            if let Some(t) = target {
+                if (row_target - t).norm() > 1e-6 {
+                    return Err(err(
+                        line,
+                        "the target changes within the demonstration".into(),
+                    ));
+                }
+            }
             states.push(State {
                 position_m: Vector3::new(v[2], v[3], v[4]),
                 orientation: UnitQuaternion::from_quaternion(q),
                 release: v[9],
             });
-            target.get_or_insert(Vector3::new(v[10], v[11], v[12]));
+            target.get_or_insert(row_target);
         }
         let target_m = target.ok_or_else(|| err(2, "no samples".into()))?;
         Ok(Self {
@@ -313,16 +333,40 @@ impl Dataset {
                 path: dir.to_path_buf(),
             });
         }
+        let invalid = |reason: String| DatasetError::Invalid {
+            path: path.clone(),
+            reason,
+        };
+        if !(summary.rate_hz.is_finite() && (1.0..=100_000.0).contains(&summary.rate_hz)) {
+            return Err(invalid(format!(
+                "rate_hz {:?} must be 1..=100000",
+                summary.rate_hz
+            )));
+        }
+        let mut names = std::collections::HashSet::new();
+        for s in &summary.demos {
+            if !names.insert(s.name.as_str()) {
+                return Err(invalid(format!(
+                    "demonstration `{}` is listed twice",
+                    s.name
+                )));
+            }
+        }
         let mut demos = Vec::with_capacity(summary.demos.len());
         for s in &summary.demos {
             let p = dir.join(&s.file);
             let text = std::fs::read_to_string(&p).map_err(io(&p))?;
-            demos.push(Demonstration::parse_csv(
-                &p,
-                &s.name,
-                summary.rate_hz,
-                &text,
-            )?);
+            let d = Demonstration::parse_csv(&p, &s.name, summary.rate_hz, &text)?;
+            if d.len() != s.samples {
+                return Err(invalid(format!(
+                    "`{}` lists {} samples, its file {} holds {}",
+                    s.name,
+                    s.samples,
+                    p.display(),
+                    d.len()
+                )));
+            }
+            demos.push(d);
         }
         Ok(Self { summary, demos })
     }
@@ -418,6 +462,54 @@ mod tests {
         let broken = root.join("broken");
         assert!(two_demo_set("missing/demo_001.csv").write(&broken).is_err());
         assert!(!broken.exists());
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_data_set_that_disagrees_with_itself_is_refused_naming_what() {
+        let root = std::env::temp_dir().join(format!("ballista-ds-bad-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let write = |name: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+            let dir = root.join(name);
+            two_demo_set("demo_001.csv").write(&dir).unwrap();
+            let path = dir.join("dataset.json");
+            let mut v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            edit(&mut v);
+            std::fs::write(&path, v.to_string()).unwrap();
+            Dataset::read(&dir).unwrap_err().to_string()
+        };
+        let e = write("rate", &|v| v["rate_hz"] = serde_json::json!(0.0));
+        assert!(e.contains("rate_hz 0.0 must be"), "{e}");
+        let e = write("twice", &|v| {
+            v["demos"][1]["name"] = serde_json::json!("demo_000")
+        });
+        assert!(e.contains("`demo_000` is listed twice"), "{e}");
+        let e = write("samples", &|v| {
+            v["demos"][0]["samples"] = serde_json::json!(5)
+        });
+        assert!(
+            e.contains("lists 5 samples") && e.contains("holds 3"),
+            "{e}"
+        );
+        // Inside a demonstration CSV: a release outside [0, 1], a target that moves.
+        let csv = two_demo_set("x").demos[0].to_csv();
+        let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+        let mut f: Vec<String> = lines[2].split(',').map(String::from).collect();
+        f[9] = "5".into();
+        lines[2] = f.join(",");
+        let e = Demonstration::parse_csv(Path::new("d.csv"), "d", 100.0, &lines.join("\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("d.csv:3: release 5 must lie in [0, 1]"), "{e}");
+        let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+        let mut f: Vec<String> = lines[3].split(',').map(String::from).collect();
+        f[10] = "9".into();
+        lines[3] = f.join(",");
+        let e = Demonstration::parse_csv(Path::new("d.csv"), "d", 100.0, &lines.join("\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("d.csv:4: the target changes"), "{e}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 }
