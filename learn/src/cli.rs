@@ -429,7 +429,26 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     Ok(())
 }
 
+/// Refuses an output that exists and is not an empty folder, before any
+/// work: a policy or a sweep must not mix with another run's files.
+fn fresh_output(dir: &std::path::Path) -> Result<()> {
+    match std::fs::read_dir(dir) {
+        Ok(mut entries) => {
+            if entries.next().is_some() {
+                bail!(
+                    "{}: the output folder is not empty (choose a new one)",
+                    dir.display()
+                );
+            }
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("output {}", dir.display())),
+    }
+}
+
 fn train_cmd(a: TrainArgs) -> Result<()> {
+    fresh_output(&a.output)?;
     let ds = Dataset::read(&a.dataset)?;
     let cfg = a.config();
     println!(
@@ -548,6 +567,7 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
 }
 
 fn crossval(a: CrossvalArgs) -> Result<()> {
+    fresh_output(&a.train.output)?;
     let ds = Dataset::read(&a.train.dataset)?;
     let cfg = a.train.config();
     // Refused folds leave no output directory behind.
@@ -594,6 +614,7 @@ fn crossval(a: CrossvalArgs) -> Result<()> {
 }
 
 fn sweep(a: SweepArgs) -> Result<()> {
+    fresh_output(&a.output)?;
     let ds = Dataset::read(&a.dataset)?;
     let grid = SweepGrid {
         architectures: a.arch,
@@ -609,7 +630,8 @@ fn sweep(a: SweepArgs) -> Result<()> {
         ..TrainConfig::defaults(Architecture::Gru)
     };
     let configs = configurations(&grid, &base);
-    std::fs::create_dir_all(&a.output)?;
+    std::fs::create_dir_all(&a.output)
+        .with_context(|| format!("creating {}", a.output.display()))?;
     let mut rows = Vec::new();
     let mut csv = String::from("architecture,hidden_units,epochs,learning_rate,time_signal,weight_decay,train_s,cosine_train,cosine_val,throw_train_m,throw_val_m,valid_val\n");
     let fmt = |m: Option<f64>| m.map_or("inf".to_string(), |v| format!("{v:.4}"));

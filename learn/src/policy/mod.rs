@@ -192,23 +192,38 @@ impl Policy {
         &self.file.config
     }
 
-    /// Writes `policy.safetensors` and `policy.json` into `dir` (created if missing).
+    /// Writes `policy.safetensors` and `policy.json` into `dir` (created if
+    /// missing). Both or neither: when one cannot be written, the other is
+    /// removed again, so no half policy is left to load.
     pub fn save(&self, dir: &Path) -> Result<(), PolicyError> {
         std::fs::create_dir_all(dir).map_err(|source| PolicyError::Io {
             path: dir.to_path_buf(),
             source,
         })?;
         let weights = dir.join(WEIGHTS_FILE);
-        self.varmap
-            .save(&weights)
-            .map_err(candle_err(format!("writing {}", weights.display())))?;
         let path = dir.join(CONFIG_FILE);
-        let json =
-            serde_json::to_string_pretty(&self.file).map_err(|source| PolicyError::Json {
+        let result = (|| {
+            let json =
+                serde_json::to_string_pretty(&self.file).map_err(|source| PolicyError::Json {
+                    path: path.clone(),
+                    source,
+                })?;
+            self.varmap
+                .save(&weights)
+                .map_err(candle_err(format!("writing {}", weights.display())))?;
+            std::fs::write(&path, json).map_err(|source| PolicyError::Io {
                 path: path.clone(),
                 source,
-            })?;
-        std::fs::write(&path, json).map_err(|source| PolicyError::Io { path, source })
+            })
+        })();
+        if result.is_err() {
+            // Best effort: the error that stopped the writing is what matters.
+            let _ = std::fs::remove_file(&weights);
+            if path.is_file() {
+                let _ = std::fs::remove_file(&path);
+            }
+        }
+        result
     }
 
     /// Reads a policy directory written by [`Policy::save`].
