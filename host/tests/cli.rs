@@ -646,3 +646,22 @@ fn motion_and_link_arguments_out_of_range_are_refused() {
         fails_with(&args, needle);
     }
 }
+
+/// The learning commands refuse an output folder that already holds files
+/// before reading or training anything, and leave it as it was.
+#[test]
+fn learning_commands_refuse_an_output_folder_that_holds_files() {
+    let dir = temp_dir("learn-busy");
+    let busy = dir.join("busy");
+    std::fs::create_dir_all(&busy).unwrap();
+    std::fs::write(busy.join("keep.txt"), "mine").unwrap();
+    let b = busy.to_str().unwrap();
+    for args in [
+        vec!["learn", "train", "no-such-dataset", "-o", b],
+        vec!["learn", "crossval", "no-such-dataset", "-o", b],
+        vec!["learn", "sweep", "no-such-dataset", "-o", b],
+    ] {
+        fails_with(&args, "the output folder is not empty");
+    }
+    assert_eq!(std::fs::read_dir(&busy).unwrap().count(), 1);
+}
