@@ -197,7 +197,9 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
                  (the arm was not within the release tolerance at its instant)"
             ))
         }
-        Some(StreamOutcome::Failed(e)) => Err(e.into()),
+        Some(StreamOutcome::Failed(e)) => {
+            Err(anyhow::Error::from(e).context(format!("streaming {}", args.trajectory.display())))
+        }
         Some(StreamOutcome::StoppedByController(event)) => Err(anyhow::anyhow!(
             "the controller stopped the trajectory: {event:?}"
         )),

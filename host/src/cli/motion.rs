@@ -511,7 +511,11 @@ impl MotionCommand {
                     .with_context(|| format!("parsing {}", path.display()))?;
                 for (i, w) in file.waypoints.iter().enumerate() {
                     if w.len() != DOF {
-                        bail!("waypoint {i} has {} joint values, expected {DOF}", w.len());
+                        bail!(
+                            "{}: waypoint {i} has {} joint values, expected {DOF}",
+                            path.display(),
+                            w.len()
+                        );
                     }
                 }
                 let vel = file
@@ -522,7 +526,8 @@ impl MotionCommand {
                     .acc_limits_rad_s2
                     .or_else(|| robot.as_ref().map(|r| r.limits.acc_rad_s2.clone()))
                     .context("acc_limits_rad_s2 missing: give it in PATH.json or pass --robot")?;
-                let spline = JointSpline::new(&file.waypoints, file.s.as_deref(), file.spline)?;
+                let spline = JointSpline::new(&file.waypoints, file.s.as_deref(), file.spline)
+                    .with_context(|| format!("{}", path.display()))?;
                 let tcp_speed = match tcp_speed_m_s {
                     None => None,
                     Some(v) => Some(TcpSpeedLimit {
@@ -554,11 +559,15 @@ impl MotionCommand {
                 };
                 // The raw optimum may overshoot between gridpoints; tighten
                 // until the dense 1 kHz check passes (within 1e-6).
-                let verified = solve_within_limits(&problem, &limits, 1000.0, 1e-6)?;
+                let verified = solve_within_limits(&problem, &limits, 1000.0, 1e-6)
+                    .with_context(|| format!("planning {}", path.display()))?;
                 let solution = verified.solution;
                 let optimal_duration_s = solution.parametrization.duration_s();
                 let motion = match duration_s {
-                    Some(d) => solution.parametrization.stretched_to(d)?,
+                    Some(d) => solution
+                        .parametrization
+                        .stretched_to(d)
+                        .with_context(|| format!("planning {}", path.display()))?,
                     None => solution.parametrization.clone(),
                 };
                 let limit_usage = verify_limits(&motion, &limits, 1000.0, 1e-6)
