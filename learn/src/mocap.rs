@@ -483,6 +483,14 @@ impl Recording {
             if row.iter().all(|c| c.is_empty()) {
                 continue;
             }
+            // Motive writes every cell of a frame, empty ones for dropouts:
+            // a shorter or longer row is a cut-off or corrupt line.
+            if row.len() != width {
+                return Err(err(
+                    line,
+                    format!("{} cells, the header has {width}", row.len()),
+                ));
+            }
             let time_s = number(
                 path,
                 line,
@@ -717,6 +725,14 @@ Frame,Time (Seconds),X,Y,Z,W,X,Y,Z,,X,Y,Z\n\
         assert!(
             e.to_string()
                 .starts_with("session.csv:1: Motive layout: rotation type"),
+            "{e}"
+        );
+        // A row cut short (or with extra cells) is not a dropout.
+        let cut = MOTIVE.replace("110,1000,-200,0.0001,1,2,3", "110,1000");
+        let e = Recording::parse_motive(p(), &cut, UpAxis::Y).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains(":10: Motive layout: 8 cells, the header has 13"),
             "{e}"
         );
         let bad = MOTIVE.replace("110,1000", "110,abc");
