@@ -639,6 +639,10 @@ fn motion_and_link_arguments_out_of_range_are_refused() {
             "cannot be used with",
         ),
         (
+            vec!["stream", "t.json", "--tcp", "127.0.0.1:1", "--gain", "500"],
+            "apply to --rtde only",
+        ),
+        (
             vec!["stream", "t.json", "--tcp", "127.0.0.1:1", "--lead-ms", "0"],
             "--lead-ms 0 must be 1..=60000",
         ),
@@ -664,4 +668,21 @@ fn learning_commands_refuse_an_output_folder_that_holds_files() {
         fails_with(&args, "the output folder is not empty");
     }
     assert_eq!(std::fs::read_dir(&busy).unwrap().count(), 1);
+}
+
+/// A demo whose throw cannot be planned leaves no output folder behind.
+#[test]
+fn a_demo_that_cannot_plan_leaves_nothing_behind() {
+    let dir = temp_dir("demo-unplannable");
+    let out = dir.join("demo-out");
+    let run = ballista(&[
+        "demo",
+        "--virtual",
+        "--target",
+        "40,0,0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    assert!(!out.exists(), "{}", String::from_utf8_lossy(&run.stderr));
 }

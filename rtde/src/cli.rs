@@ -41,6 +41,14 @@ pub struct ServojArgs {
 }
 
 impl ServojArgs {
+    /// Whether any value differs from its default (the flags were given).
+    pub fn given(&self) -> bool {
+        self.lookahead_s != 0.03
+            || self.gain != 2000.0
+            || self.tracking_delay_s.is_some()
+            || self.joint_speed_limit_rad_s != [std::f64::consts::PI]
+    }
+
     /// Streams `traj` to the robot at `rtde` (`HOST[:PORT]`) and prints the report.
     pub fn stream(&self, traj: &Path, rtde: &str) -> anyhow::Result<Report> {
         let v = &self.joint_speed_limit_rad_s;

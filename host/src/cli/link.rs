@@ -125,6 +125,11 @@ impl LinkCommand {
 }
 
 fn stream(args: StreamArgs) -> anyhow::Result<()> {
+    if args.port.rtde.is_none() && args.servoj.given() {
+        anyhow::bail!(
+            "--lookahead-s, --gain, --tracking-delay-s and --joint-speed-limit-rad-s apply to --rtde only"
+        );
+    }
     if let Some(addr) = &args.port.rtde {
         args.servoj.stream(&args.trajectory, addr)?;
         return Ok(());
@@ -400,8 +405,12 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
         ..DemoSettings::default_with_seed(args.seed)
     };
     let log_path = args.out.join("stream-log.jsonl");
-    std::fs::create_dir_all(&args.out)?;
-    let mut log = JsonLinesLog::new(std::io::BufWriter::new(std::fs::File::create(&log_path)?));
+    let existed = args.out.exists();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let log_file = std::fs::File::create(&log_path)
+        .with_context(|| format!("creating {}", log_path.display()))?;
+    let mut log = JsonLinesLog::new(std::io::BufWriter::new(log_file));
     println!(
         "planning a throw to ({:.2}, {:.2}, {:.2}) m; simulated controller on {}",
         t[0],
@@ -413,7 +422,18 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
             "an in-memory link (virtual time)"
         }
     );
-    let run = run_demo(&settings, &mut log)?;
+    let run = match run_demo(&settings, &mut log) {
+        Ok(run) => run,
+        Err(e) => {
+            // Nothing ran: leave no log, and no folder this run created.
+            drop(log);
+            let _ = std::fs::remove_file(&log_path);
+            if !existed {
+                let _ = std::fs::remove_dir(&args.out);
+            }
+            return Err(e.into());
+        }
+    };
     log.finish()?;
     let files = write_outputs(&args.out, &run)?;
     let r = &run.report;
