@@ -686,3 +686,68 @@ fn a_demo_that_cannot_plan_leaves_nothing_behind() {
     assert!(!run.status.success());
     assert!(!out.exists(), "{}", String::from_utf8_lossy(&run.stderr));
 }
+
+/// A sweep with one bad value in its grid trains nothing and writes no
+/// folder; a simulated session whose ground truth cannot be written leaves
+/// no session file either.
+#[test]
+fn learning_runs_that_cannot_finish_leave_nothing_behind() {
+    let dir = temp_dir("learn-nothing");
+    let s = |p: &str| dir.join(p).to_str().unwrap().to_string();
+    let run = ballista(&[
+        "demos",
+        "simulate",
+        "--preset",
+        "seed-small",
+        "--seed",
+        "3",
+        "--demos",
+        "4",
+        "-o",
+        &s("session.csv"),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let run = ballista(&["demos", "preprocess", &s("session.csv"), "-o", &s("ds")]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    fails_with(
+        &[
+            "learn",
+            "sweep",
+            &s("ds"),
+            "-o",
+            &s("sweep"),
+            "--arch",
+            "feedforward",
+            "--hidden",
+            "4,0",
+            "--epochs",
+            "1",
+            "--validation",
+            "1",
+        ],
+        "hidden_units",
+    );
+    assert!(!dir.join("sweep").exists());
+    let run = ballista(&[
+        "demos",
+        "simulate",
+        "--preset",
+        "seed-small",
+        "--demos",
+        "1",
+        "-o",
+        &s("lone.csv"),
+        "--truth",
+        "/proc/no-such-dir/truth.json",
+    ]);
+    assert!(!run.status.success());
+    assert!(!dir.join("lone.csv").exists());
+}

@@ -415,10 +415,17 @@ fn simulate(a: SimulateArgs) -> Result<()> {
             rec.to_motive_csv("simulated", cfg.frame_rate_hz)
         }
     };
-    std::fs::write(&a.output, text).with_context(|| format!("writing {}", a.output.display()))?;
+    // The ground truth first: when the session cannot be written after it,
+    // the truth is removed again, so neither file is left without the other.
     if let Some(t) = &a.truth {
         std::fs::write(t, serde_json::to_string_pretty(&session.truth)?)
             .with_context(|| format!("writing {}", t.display()))?;
+    }
+    if let Err(e) = std::fs::write(&a.output, text) {
+        if let Some(t) = &a.truth {
+            let _ = std::fs::remove_file(t);
+        }
+        return Err(e).with_context(|| format!("writing {}", a.output.display()));
     }
     println!(
         "{} demonstrations, {} observations → {}",
@@ -570,7 +577,8 @@ fn crossval(a: CrossvalArgs) -> Result<()> {
     fresh_output(&a.train.output)?;
     let ds = Dataset::read(&a.train.dataset)?;
     let cfg = a.train.config();
-    // Refused folds leave no output directory behind.
+    // Refused folds or settings leave no output directory behind.
+    cfg.check(ds.demos.len())?;
     crate::crossval::folds_to_run(ds.demos.len(), cfg.validation_demos, a.folds)?;
     std::fs::create_dir_all(&a.train.output)
         .with_context(|| format!("creating {}", a.train.output.display()))?;
@@ -630,6 +638,11 @@ fn sweep(a: SweepArgs) -> Result<()> {
         ..TrainConfig::defaults(Architecture::Gru)
     };
     let configs = configurations(&grid, &base);
+    // Every configuration of the grid is checked before the first trains,
+    // so a bad value leaves no folder and no partial table.
+    for c in &configs {
+        c.check(ds.demos.len())?;
+    }
     std::fs::create_dir_all(&a.output)
         .with_context(|| format!("creating {}", a.output.display()))?;
     let mut rows = Vec::new();

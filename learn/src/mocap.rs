@@ -218,6 +218,8 @@ impl Recording {
 
     /// Parses the raw observation CSV text (`path` only names the source in errors).
     pub fn parse_raw(path: &Path, text: &str) -> Result<Self, MocapError> {
+        // Spreadsheet programs often save UTF-8 with a byte-order mark.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text.lines().enumerate();
         let header = loop {
             match lines.next() {
@@ -326,7 +328,11 @@ impl Recording {
     /// start with `Format Version`, everything else is read as raw CSV.
     pub fn read_any(path: &Path, motive_up: UpAxis) -> Result<Self, MocapError> {
         let text = read_text(path)?;
-        if text.trim_start().starts_with("Format Version") {
+        if text
+            .trim_start_matches('\u{feff}')
+            .trim_start()
+            .starts_with("Format Version")
+        {
             Self::parse_motive(path, &text, motive_up)
         } else {
             Self::parse_raw(path, &text)
@@ -379,6 +385,8 @@ impl Recording {
     /// Marker and non-rigid-body columns are ignored.
     #[allow(non_snake_case)] // frame names in identifiers
     pub fn parse_motive(path: &Path, text: &str, up: UpAxis) -> Result<Self, MocapError> {
+        // Spreadsheet programs often save UTF-8 with a byte-order mark.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let err = |line: usize, reason: String| MocapError::Motive {
             path: path.to_path_buf(),
             line,
@@ -638,6 +646,17 @@ mod tests {
         let again = Recording::parse_raw(p(), &rec.to_raw_csv()).unwrap();
         assert_eq!(again.observations.len(), 2);
         assert!((again.observations[1].position_m - Vector3::new(1.0, 2.0, 3.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_byte_order_mark_before_the_header_is_ignored() {
+        let text = "\u{feff}time_s,body,x,y,z,qx,qy,qz,qw\n0.0,E,0,0,0,0,0,0,1\n";
+        assert_eq!(
+            Recording::parse_raw(p(), text).unwrap().observations.len(),
+            1
+        );
+        let motive = format!("\u{feff}{MOTIVE}");
+        assert!(Recording::parse_motive(p(), &motive, UpAxis::Y).is_ok());
     }
 
     #[test]

@@ -131,6 +131,11 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(addr) = &args.port.rtde {
+        // The serial and TCP path's file checks first (derivatives, release
+        // tolerance and its place on the path), then the RTDE client's own.
+        TrajectoryRecord::read(&args.trajectory)?
+            .to_stream()
+            .with_context(|| format!("{}", args.trajectory.display()))?;
         args.servoj.stream(&args.trajectory, addr)?;
         return Ok(());
     }

@@ -102,6 +102,8 @@ pub enum CsvThrowError {
 
 /// Parses throw CSV text (header line first).
 pub fn parse_throw_csv(text: &str) -> Result<Vec<ThrowSample>, CsvThrowError> {
+    // Spreadsheet programs often save UTF-8 with a byte-order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .lines()
         .enumerate()

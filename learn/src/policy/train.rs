@@ -344,6 +344,68 @@ fn mean_initial_orientation(demos: &[&Demonstration]) -> [f64; 4] {
     [q[0], q[1], q[2], q[3]]
 }
 
+impl TrainConfig {
+    /// Checks the configuration for a data set of `demos` demonstrations
+    /// before any work ([`train`] calls it first; a sweep checks every
+    /// configuration of its grid with it before it trains any).
+    pub fn check(&self, demos: usize) -> Result<(), PolicyError> {
+        if demos < 2 {
+            return Err(PolicyError::Training(format!(
+                "need at least 2 demonstrations, got {}",
+                demos
+            )));
+        }
+        if !(self.release_weight.is_finite() && self.release_weight > 0.0)
+            || self
+                .final_learning_rate
+                .is_some_and(|l| !(l.is_finite() && l > 0.0))
+        {
+            return Err(PolicyError::Training(
+                "release_weight and final_learning_rate must be positive".into(),
+            ));
+        }
+        if self.hidden_units == 0
+            || self.batch_size == 0
+            || self.epochs == 0
+            || !self.learning_rate.is_finite()
+            || self.learning_rate <= 0.0
+        {
+            return Err(PolicyError::Training(
+                "hidden_units, batch_size, epochs and learning_rate must be positive".into(),
+            ));
+        }
+        if self.hidden_units > MAX_HIDDEN_UNITS || self.epochs > MAX_EPOCHS {
+            return Err(PolicyError::Training(format!(
+                "hidden_units {} and epochs {} must be at most {MAX_HIDDEN_UNITS} and {MAX_EPOCHS}",
+                self.hidden_units, self.epochs
+            )));
+        }
+        for (name, v) in [
+            ("input_noise", self.input_noise),
+            ("weight_decay", self.weight_decay),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PolicyError::Training(format!(
+                    "{name} must be finite and ≥ 0, got {v:?}"
+                )));
+            }
+        }
+        if !(self.huber_delta.is_finite() && self.huber_delta > 0.0) {
+            return Err(PolicyError::Training(format!(
+                "huber_delta must be positive, got {:?}",
+                self.huber_delta
+            )));
+        }
+        if self.validation_demos >= demos {
+            return Err(PolicyError::Training(format!(
+                "{} held-out demonstrations leave none of the {} to train on",
+                self.validation_demos, demos
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// Most units per hidden layer [`train`] accepts.
 pub const MAX_HIDDEN_UNITS: usize = 4096;
 /// Most epochs [`train`] accepts.
@@ -356,60 +418,7 @@ pub fn train(
     on_epoch: &mut dyn FnMut(&EpochLoss),
 ) -> Result<Policy, PolicyError> {
     let started = std::time::Instant::now();
-    if demos.len() < 2 {
-        return Err(PolicyError::Training(format!(
-            "need at least 2 demonstrations, got {}",
-            demos.len()
-        )));
-    }
-    if !(cfg.release_weight.is_finite() && cfg.release_weight > 0.0)
-        || cfg
-            .final_learning_rate
-            .is_some_and(|l| !(l.is_finite() && l > 0.0))
-    {
-        return Err(PolicyError::Training(
-            "release_weight and final_learning_rate must be positive".into(),
-        ));
-    }
-    if cfg.hidden_units == 0
-        || cfg.batch_size == 0
-        || cfg.epochs == 0
-        || !cfg.learning_rate.is_finite()
-        || cfg.learning_rate <= 0.0
-    {
-        return Err(PolicyError::Training(
-            "hidden_units, batch_size, epochs and learning_rate must be positive".into(),
-        ));
-    }
-    if cfg.hidden_units > MAX_HIDDEN_UNITS || cfg.epochs > MAX_EPOCHS {
-        return Err(PolicyError::Training(format!(
-            "hidden_units {} and epochs {} must be at most {MAX_HIDDEN_UNITS} and {MAX_EPOCHS}",
-            cfg.hidden_units, cfg.epochs
-        )));
-    }
-    for (name, v) in [
-        ("input_noise", cfg.input_noise),
-        ("weight_decay", cfg.weight_decay),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(PolicyError::Training(format!(
-                "{name} must be finite and ≥ 0, got {v:?}"
-            )));
-        }
-    }
-    if !(cfg.huber_delta.is_finite() && cfg.huber_delta > 0.0) {
-        return Err(PolicyError::Training(format!(
-            "huber_delta must be positive, got {:?}",
-            cfg.huber_delta
-        )));
-    }
-    if cfg.validation_demos >= demos.len() {
-        return Err(PolicyError::Training(format!(
-            "{} held-out demonstrations leave none of the {} to train on",
-            cfg.validation_demos,
-            demos.len()
-        )));
-    }
+    cfg.check(demos.len())?;
     if let Some(d) = demos.iter().find(|d| d.states.len() < 2) {
         return Err(PolicyError::Training(format!(
             "demonstration {} has fewer than 2 samples",
