@@ -286,6 +286,66 @@ fn process_window(
     })
 }
 
+impl PreprocessConfig {
+    /// Checks every constant's range, naming the field (a negative time
+    /// or a zero count would cut junk windows or none at all).
+    pub fn check(&self) -> Result<(), PreprocessError> {
+        let bad = |field: &str, v: f64, want: &str| {
+            Err(PreprocessError::Config(format!(
+                "{field} = {v:?} must be {want}"
+            )))
+        };
+        if self.smoothing_window == 0 || self.derivative_half_width == 0 {
+            return Err(PreprocessError::Config(
+                "smoothing_window and derivative_half_width must be at least 1".into(),
+            ));
+        }
+        if self.datum.steps == 0 {
+            return Err(PreprocessError::Config(
+                "datum.steps must be at least 1".into(),
+            ));
+        }
+        if self.min_flight_samples == 0 {
+            return Err(PreprocessError::Config(
+                "min_flight_samples must be at least 1".into(),
+            ));
+        }
+        for (field, v) in [
+            ("datum.half_width_x_m", self.datum.half_width_x_m),
+            ("datum.half_width_y_m", self.datum.half_width_y_m),
+            ("moving_speed_m_s", self.moving_speed_m_s),
+            ("release_rate_m_s", self.release_rate_m_s),
+            ("free_fall_rate_m_s", self.free_fall_rate_m_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v, "positive");
+            }
+        }
+        for (field, v) in [
+            ("datum.hold_s", self.datum.hold_s),
+            ("datum.lead_s", self.datum.lead_s),
+            ("follow_through_s", self.follow_through_s),
+        ] {
+            if !(v.is_finite() && (0.0..=60.0).contains(&v)) {
+                return bad(field, v, "0..=60 s");
+            }
+        }
+        for (field, v) in [
+            ("datum.x_m", self.datum.x_m),
+            ("datum.y_m", self.datum.y_m),
+            ("ground_z_m", self.ground_z_m),
+        ] {
+            if !(v.is_finite() && v.abs() <= 1000.0) {
+                return bad(field, v, "within ±1000 m");
+            }
+        }
+        if !(self.net_direction == 1.0 || self.net_direction == -1.0) {
+            return bad("net_direction", self.net_direction, "1 or -1");
+        }
+        Ok(())
+    }
+}
+
 /// Runs the whole pipeline on one recording. `first_index` numbers the
 /// demonstrations (`demo_000`, …) across several recordings.
 pub fn preprocess_recording(
@@ -293,11 +353,7 @@ pub fn preprocess_recording(
     cfg: &PreprocessConfig,
     first_index: usize,
 ) -> Result<RecordingResult, PreprocessError> {
-    if cfg.smoothing_window == 0 || cfg.derivative_half_width == 0 {
-        return Err(PreprocessError::Config(
-            "smoothing_window and derivative_half_width must be at least 1".into(),
-        ));
-    }
+    cfg.check()?;
     let bodies = [
         cfg.effector_body.as_str(),
         cfg.bottle_body.as_str(),
@@ -373,6 +429,32 @@ pub fn preprocess_recording(
 mod tests {
     use super::*;
     use crate::simulate::{simulate_session, Preset, SimulatorConfig};
+
+    #[test]
+    fn a_constant_out_of_range_is_refused_by_name() {
+        assert!(PreprocessConfig::default().check().is_ok());
+        let mut c = PreprocessConfig::default();
+        c.datum.hold_s = -1.0;
+        let e = c.check().unwrap_err().to_string();
+        assert!(e.contains("datum.hold_s = -1.0 must be 0..=60 s"), "{e}");
+        let c = PreprocessConfig {
+            moving_speed_m_s: -1.0,
+            ..Default::default()
+        };
+        assert!(c
+            .check()
+            .unwrap_err()
+            .to_string()
+            .contains("moving_speed_m_s"));
+        let c = PreprocessConfig {
+            net_direction: 0.0,
+            ..Default::default()
+        };
+        assert!(c.check().unwrap_err().to_string().contains("net_direction"));
+        let mut c = PreprocessConfig::default();
+        c.datum.steps = 0;
+        assert!(c.check().unwrap_err().to_string().contains("datum.steps"));
+    }
 
     #[test]
     fn simulated_session_yields_every_demonstration_with_its_target_and_release() {
