@@ -736,6 +736,22 @@ fn learning_runs_that_cannot_finish_leave_nothing_behind() {
         "hidden_units",
     );
     assert!(!dir.join("sweep").exists());
+    fails_with(
+        &["learn", "crossval", &s("ds"), "-o", &s("cv"), "--fold", "2"],
+        "crossval runs every fold",
+    );
+    assert!(!dir.join("cv").exists());
+    fails_with(
+        &[
+            "demos",
+            "preprocess",
+            &s("session.csv"),
+            &s("session.csv"),
+            "-o",
+            &s("twice"),
+        ],
+        "is given twice",
+    );
     let run = ballista(&[
         "demos",
         "simulate",

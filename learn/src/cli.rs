@@ -312,6 +312,18 @@ impl LearnCommand {
 }
 
 fn preprocess(a: PreprocessArgs) -> Result<()> {
+    // The same recording twice would put every demonstration in twice.
+    for (i, p) in a.raw.iter().enumerate() {
+        let same = |q: &std::path::PathBuf| {
+            q == p
+                || std::fs::canonicalize(q)
+                    .ok()
+                    .is_some_and(|c| std::fs::canonicalize(p).is_ok_and(|d| c == d))
+        };
+        if a.raw[..i].iter().any(same) {
+            bail!("{} is given twice", p.display());
+        }
+    }
     let cfg: PreprocessConfig = match &a.config {
         Some(p) => serde_json::from_str(
             &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -574,6 +586,9 @@ fn eval_cmd(a: EvalArgs) -> Result<()> {
 }
 
 fn crossval(a: CrossvalArgs) -> Result<()> {
+    if a.train.fold != 0 {
+        bail!("--fold picks one split for `learn train`; crossval runs every fold (--folds N limits them)");
+    }
     fresh_output(&a.train.output)?;
     let ds = Dataset::read(&a.train.dataset)?;
     let cfg = a.train.config();
