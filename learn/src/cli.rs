@@ -451,19 +451,8 @@ fn simulate(a: SimulateArgs) -> Result<()> {
 /// Refuses an output that exists and is not an empty folder, before any
 /// work: a policy or a sweep must not mix with another run's files.
 fn fresh_output(dir: &std::path::Path) -> Result<()> {
-    match std::fs::read_dir(dir) {
-        Ok(mut entries) => {
-            if entries.next().is_some() {
-                bail!(
-                    "{}: the output folder is not empty (choose a new one)",
-                    dir.display()
-                );
-            }
-            Ok(())
-        }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(e).with_context(|| format!("output {}", dir.display())),
-    }
+    crate::dataset::fresh_output(dir).with_context(|| format!("{}", dir.display()))?;
+    Ok(())
 }
 
 fn train_cmd(a: TrainArgs) -> Result<()> {

@@ -268,25 +268,30 @@ pub struct Dataset {
     pub demos: Vec<Demonstration>,
 }
 
+/// Whether `dir` exists as an empty folder (`Ok(false)`: it does not exist);
+/// an error when it holds files or is not a folder. Every learning command
+/// that writes a folder checks its output with this, before any work.
+pub fn fresh_output(dir: &Path) -> std::io::Result<bool> {
+    match std::fs::read_dir(dir) {
+        Ok(mut entries) => match entries.next() {
+            None => Ok(true),
+            Some(_) => Err(std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "the output folder is not empty (choose a new one)",
+            )),
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e),
+    }
+}
+
 impl Dataset {
     /// Writes `dataset.json` and one CSV per demonstration into `dir`,
     /// which must not exist or be empty (another data set's files would
     /// mix with these). All or nothing: when a write fails, the files
     /// already written are removed again, and `dir` too if this created it.
     pub fn write(&self, dir: &Path) -> Result<(), DatasetError> {
-        let existed = match std::fs::read_dir(dir) {
-            Ok(mut entries) => {
-                if entries.next().is_some() {
-                    return Err(io(dir)(std::io::Error::new(
-                        std::io::ErrorKind::AlreadyExists,
-                        "the output folder is not empty (choose a new one)",
-                    )));
-                }
-                true
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
-            Err(e) => return Err(io(dir)(e)),
-        };
+        let existed = fresh_output(dir).map_err(io(dir))?;
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let mut written = Vec::new();
         let result = self.write_files(dir, &mut written);
@@ -494,21 +499,19 @@ mod tests {
         );
         // Inside a demonstration CSV: a release outside [0, 1], a target that moves.
         let csv = two_demo_set("x").demos[0].to_csv();
-        let mut lines: Vec<String> = csv.lines().map(String::from).collect();
-        let mut f: Vec<String> = lines[2].split(',').map(String::from).collect();
-        f[9] = "5".into();
-        lines[2] = f.join(",");
-        let e = Demonstration::parse_csv(Path::new("d.csv"), "d", 100.0, &lines.join("\n"))
-            .unwrap_err()
-            .to_string();
+        // The CSV with one cell (line index, column) replaced, parsed.
+        let parse_with = |row: usize, column: usize, value: &str| {
+            let mut lines: Vec<String> = csv.lines().map(String::from).collect();
+            let mut f: Vec<String> = lines[row].split(',').map(String::from).collect();
+            f[column] = value.into();
+            lines[row] = f.join(",");
+            Demonstration::parse_csv(Path::new("d.csv"), "d", 100.0, &lines.join("\n"))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = parse_with(2, 9, "5");
         assert!(e.contains("d.csv:3: release 5 must lie in [0, 1]"), "{e}");
-        let mut lines: Vec<String> = csv.lines().map(String::from).collect();
-        let mut f: Vec<String> = lines[3].split(',').map(String::from).collect();
-        f[10] = "9".into();
-        lines[3] = f.join(",");
-        let e = Demonstration::parse_csv(Path::new("d.csv"), "d", 100.0, &lines.join("\n"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_with(3, 10, "9");
         assert!(e.contains("d.csv:4: the target changes"), "{e}");
         std::fs::remove_dir_all(&root).unwrap();
     }

@@ -49,41 +49,35 @@ struct ReleaseRecord {
     mode: Option<serde::de::IgnoredAny>,
 }
 
-/// The file; besides the trajectory's keys, the planners' report fields.
+/// Keys a TRAJ.json may hold at its top level: the trajectory's, then the
+/// report fields `ballista plan`, `move` and `throw` write beside them.
+/// Every reader of the format refuses any other key.
+pub const TOP_LEVEL_KEYS: [&str; 16] = [
+    "duration_s",
+    "knots",
+    "release",
+    "limit_usage",
+    "gridpoints",
+    "solve_time_us",
+    "optimal_duration_s",
+    "limit_scale",
+    "flight_time_s",
+    "landing_error_m",
+    "phases_s",
+    "predicted_landing_m",
+    "release_state",
+    "release_demo_t_s",
+    "demo_duration_s",
+    "stretched",
+];
+
+/// The file's trajectory keys ([`TOP_LEVEL_KEYS`] are checked before it is read).
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-#[allow(dead_code)] // report fields parsed for validation only
 struct TrajectoryRecord {
     duration_s: f64,
     knots: Vec<KnotRecord>,
     #[serde(default)]
     release: Option<ReleaseRecord>,
-    #[serde(default)]
-    limit_usage: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    gridpoints: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    solve_time_us: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    optimal_duration_s: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    limit_scale: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    flight_time_s: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    landing_error_m: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    phases_s: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    predicted_landing_m: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    release_state: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    release_demo_t_s: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    demo_duration_s: Option<serde::de::IgnoredAny>,
-    #[serde(default)]
-    stretched: Option<serde::de::IgnoredAny>,
 }
 
 /// What is wrong with a trajectory. Names the knot, joint and field.
@@ -100,6 +94,12 @@ pub enum TrajectoryError {
     /// Not the expected JSON shape.
     #[error("not a trajectory file: {0}")]
     Json(#[from] serde_json::Error),
+    /// A top-level key that is neither the trajectory's nor a planner report field.
+    #[error("unknown field `{key}` at the top level (expected one of {})", TOP_LEVEL_KEYS.join(", "))]
+    UnknownKey {
+        /// The key.
+        key: String,
+    },
     /// Fewer than two knots.
     #[error("trajectory needs at least 2 knots, has {0}")]
     TooFewKnots(usize),
@@ -209,7 +209,14 @@ impl Trajectory {
 
     /// Parses and validates `TRAJ.json` text.
     pub fn from_json(text: &str) -> Result<Self, TrajectoryError> {
-        let rec: TrajectoryRecord = serde_json::from_str(text)?;
+        let value: serde_json::Value = serde_json::from_str(text)?;
+        if let Some(key) = value
+            .as_object()
+            .and_then(|m| m.keys().find(|k| !TOP_LEVEL_KEYS.contains(&k.as_str())))
+        {
+            return Err(TrajectoryError::UnknownKey { key: key.clone() });
+        }
+        let rec: TrajectoryRecord = serde_json::from_value(value)?;
         if rec.knots.len() < 2 {
             return Err(TrajectoryError::TooFewKnots(rec.knots.len()));
         }

@@ -124,6 +124,10 @@ impl LinkCommand {
     }
 }
 
+/// A byte link to the controller: a serial port or a TCP stream.
+trait Transport: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin {}
+impl<T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin> Transport for T {}
+
 fn stream(args: StreamArgs) -> anyhow::Result<()> {
     if args.port.rtde.is_none() && args.servoj.given() {
         anyhow::bail!(
@@ -152,13 +156,6 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
     };
     let duration_us = trajectory.duration_us();
     let mut streamer = Streamer::new(trajectory, options, rand::random());
-    // The log is created once the controller is reached, so a failed
-    // connection leaves no empty log behind.
-    let create_log = || -> anyhow::Result<JsonLinesLog<std::io::BufWriter<std::fs::File>>> {
-        let log_file = std::fs::File::create(&args.log)
-            .with_context(|| format!("cannot create log {}", args.log.display()))?;
-        Ok(JsonLinesLog::new(std::io::BufWriter::new(log_file)))
-    };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -170,31 +167,31 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
             }
         };
         let mut progress = ProgressDisplay::new(duration_us);
-        if let Some(path) = &args.port.port {
-            let serial = client::open_serial(path, args.baud)
-                .with_context(|| format!("cannot open serial port {path}"))?;
-            let mut log = create_log()?;
-            let mut observers: Vec<&mut dyn StreamObserver> = vec![&mut log];
-            if !args.quiet {
-                observers.push(&mut progress);
-            }
-            let report = client::run(serial, &mut streamer, stop, &mut Tee(observers)).await;
-            Ok::<_, anyhow::Error>((report, log))
+        let link: Box<dyn Transport> = if let Some(path) = &args.port.port {
+            Box::new(
+                client::open_serial(path, args.baud)
+                    .with_context(|| format!("cannot open serial port {path}"))?,
+            )
         } else if let Some(addr) = &args.port.tcp {
             let tcp = tokio::net::TcpStream::connect(addr)
                 .await
                 .with_context(|| format!("cannot connect to {addr}"))?;
             tcp.set_nodelay(true)?;
-            let mut log = create_log()?;
-            let mut observers: Vec<&mut dyn StreamObserver> = vec![&mut log];
-            if !args.quiet {
-                observers.push(&mut progress);
-            }
-            let report = client::run(tcp, &mut streamer, stop, &mut Tee(observers)).await;
-            Ok((report, log))
+            Box::new(tcp)
         } else {
             anyhow::bail!("give --port PATH or --tcp HOST:PORT")
+        };
+        // The log is created once the controller is reached, so a failed
+        // connection leaves no empty log behind.
+        let log_file = std::fs::File::create(&args.log)
+            .with_context(|| format!("cannot create log {}", args.log.display()))?;
+        let mut log = JsonLinesLog::new(std::io::BufWriter::new(log_file));
+        let mut observers: Vec<&mut dyn StreamObserver> = vec![&mut log];
+        if !args.quiet {
+            observers.push(&mut progress);
         }
+        let report = client::run(link, &mut streamer, stop, &mut Tee(observers)).await;
+        Ok::<_, anyhow::Error>((report, log))
     })?;
     log.finish()
         .with_context(|| format!("writing {}", args.log.display()))?;

@@ -18,26 +18,7 @@ use ballista_shared::{Interpolation, Knot, ReleaseEvent, ReleaseMode};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// Keys a TRAJ.json may hold at its top level: the trajectory's, then the
-/// report fields `ballista plan`, `move` and `throw` write beside them.
-pub const TOP_LEVEL_KEYS: [&str; 16] = [
-    "duration_s",
-    "knots",
-    "release",
-    "limit_usage",
-    "gridpoints",
-    "solve_time_us",
-    "optimal_duration_s",
-    "limit_scale",
-    "flight_time_s",
-    "landing_error_m",
-    "phases_s",
-    "predicted_landing_m",
-    "release_state",
-    "release_demo_t_s",
-    "demo_duration_s",
-    "stretched",
-];
+pub use ballista_rtde::trajectory::TOP_LEVEL_KEYS;
 
 /// Release tolerance of the seed system, rad.
 pub const DEFAULT_RELEASE_TOLERANCE_RAD: f64 = 0.05;
