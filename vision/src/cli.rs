@@ -152,6 +152,10 @@ pub enum VisionCommand {
         /// Drop the parcels into a tray with a rim (parcels::TRAY) instead of onto the open table.
         #[arg(long)]
         tray: bool,
+        /// Clear with the overhead camera alone: no wrist-camera look over a
+        /// parcel that runs over the edge of its view.
+        #[arg(long)]
+        no_wrist_camera: bool,
     },
 }
 
@@ -379,6 +383,7 @@ impl VisionCommand {
                 width,
                 json,
                 tray,
+                no_wrist_camera,
             } => {
                 anyhow::ensure!(
                     (1..=MAX_RUNS).contains(&runs),
@@ -398,9 +403,12 @@ impl VisionCommand {
                     &parcels::SCENARIO_PARCELS,
                     runs,
                     seed,
-                    &sensor,
-                    &cfg,
-                    tray.then_some(&parcels::TRAY),
+                    &parcels::Cell {
+                        sensor: &sensor,
+                        cfg: &cfg,
+                        tray: tray.then_some(&parcels::TRAY),
+                        wrist: (!no_wrist_camera).then_some(&parcels::WristCamera::default()),
+                    },
                     || bar.inc(1),
                 );
                 bar.finish_and_clear();

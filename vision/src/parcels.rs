@@ -259,6 +259,224 @@ fn changed_fraction(
     }
 }
 
+/// The camera on the robot's wrist (the seed's cell carries a RealSense
+/// D415 on the arm beside the static Zivid). When the overhead view offers
+/// neither a grasp nor a push but a parcel runs over the edge of that view,
+/// the robot holds this camera straight down over the edge, beyond the
+/// parcel, and looks for a suction point there ([`edge_runs`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WristCamera {
+    /// The sensor (intrinsics and depth noise).
+    pub sensor: Sensor,
+    /// Height of its optical centre above the table when it looks, metres.
+    pub height_m: f64,
+    /// How far beyond the edge of the overhead view it centres its view,
+    /// metres.
+    pub beyond_edge_m: f64,
+}
+
+impl Default for WristCamera {
+    /// A D415-class stereo camera in its 640 × 360 depth mode, 0.55 m above
+    /// the table (σ ≈ 0.5 mm there; its 0.3 m minimum range still sees the
+    /// top of a 0.2 m parcel), its view centred 0.1 m beyond the edge: it
+    /// sees 0.70 × 0.39 m, a parcel lying over the edge whole.
+    fn default() -> Self {
+        Self {
+            sensor: Sensor::realsense().with_width(640),
+            height_m: 0.55,
+            beyond_edge_m: 0.10,
+        }
+    }
+}
+
+/// Width of the band along the image border in which a parcel pixel counts
+/// as a parcel running over the edge of the view, pixels.
+pub const EDGE_BAND_PX: u32 = 2;
+/// Longest break in a run of parcel pixels along the border, pixels.
+pub const EDGE_GAP_PX: u32 = 10;
+/// Shortest run of parcel pixels along the border that is looked at, pixels.
+pub const EDGE_MIN_RUN_PX: u32 = 4;
+
+/// Where parcels run over the edge of a view.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeRun {
+    /// Pixels along the border the run spans.
+    pub length_px: u32,
+    /// The parcel's surface at the run's middle, world frame.
+    pub world_p: Point3<f64>,
+    /// Horizontal unit vector out of the view across that edge, world frame.
+    pub world_outward: Vector3<f64>,
+}
+
+/// Runs of parcel pixels (`min_height_m` above `table`, as parcel mode
+/// masks them) within [`EDGE_BAND_PX`] of the border of `depth`: one per
+/// stretch of an image edge, broken where no parcel pixel is seen for more
+/// than [`EDGE_GAP_PX`], at least [`EDGE_MIN_RUN_PX`] long; longest first.
+/// A parcel seen up to the border may go on beyond it.
+pub fn edge_runs(
+    depth: &DepthImage,
+    table: &DepthImage,
+    k: &Intrinsics,
+    world_T_camera: &Isometry3<f64>,
+    min_height_m: f64,
+) -> Vec<EdgeRun> {
+    let (w, h) = (depth.width, depth.height);
+    let band = EDGE_BAND_PX.min(w / 2).min(h / 2);
+    let parcel_z = |col: u32, row: u32| {
+        let i = (row * w + col) as usize;
+        let (z, t) = (depth.data_m[i], table.data_m[i]);
+        (z > 0.0 && t > 0.0 && f64::from(t - z) >= min_height_m).then_some(f64::from(z))
+    };
+    // Each edge: its length, the pixel at (position along it, depth into the
+    // image), and the outward direction in the camera frame.
+    type At = fn(u32, u32, u32, u32) -> (u32, u32);
+    let edges: [(u32, At, Vector3<f64>); 4] = [
+        (h, |t, d, _, _| (d, t), -Vector3::x()),
+        (h, |t, d, w, _| (w - 1 - d, t), Vector3::x()),
+        (w, |t, d, _, _| (t, d), -Vector3::y()),
+        (w, |t, d, _, h| (t, h - 1 - d), Vector3::y()),
+    ];
+    let mut runs = Vec::new();
+    if depth.data_m.len() != table.data_m.len() || band == 0 {
+        return runs;
+    }
+    for (len, at, out_camera) in edges {
+        let world_outward = {
+            let o = world_T_camera.rotation * out_camera;
+            Vector3::new(o.x, o.y, 0.0)
+        };
+        let Some(world_outward) = world_outward.try_normalize(1e-9) else {
+            continue;
+        };
+        // (first, last) positions of parcel pixels along the edge.
+        let mut spans: Vec<(u32, u32)> = Vec::new();
+        for t in 0..len {
+            if !(0..band).any(|d| {
+                let (c, r) = at(t, d, w, h);
+                parcel_z(c, r).is_some()
+            }) {
+                continue;
+            }
+            match spans.last_mut() {
+                Some(s) if t - s.1 <= EDGE_GAP_PX + 1 => s.1 = t,
+                _ => spans.push((t, t)),
+            }
+        }
+        for (first, last) in spans {
+            let length_px = last - first + 1;
+            if length_px < EDGE_MIN_RUN_PX {
+                continue;
+            }
+            // The parcel pixel nearest the run's middle.
+            let mid = (first + last) / 2;
+            let hit = (0..=length_px)
+                .flat_map(|o| [mid.saturating_sub(o), (mid + o).min(len - 1)])
+                .find_map(|t| {
+                    (0..band).find_map(|d| {
+                        let (c, r) = at(t, d, w, h);
+                        parcel_z(c, r).map(|z| k.deproject_pixel(c, r, z))
+                    })
+                });
+            if let Some(camera_p) = hit {
+                runs.push(EdgeRun {
+                    length_px,
+                    world_p: world_T_camera * camera_p,
+                    world_outward,
+                });
+            }
+        }
+    }
+    runs.sort_by_key(|r| std::cmp::Reverse(r.length_px));
+    runs
+}
+
+/// What the wrist camera saw where it looked.
+struct WristLook {
+    /// Its pose.
+    world_T_camera: Isometry3<f64>,
+    /// The rendering it observed (ground truth of what is under each pixel).
+    rendering: Rendering,
+    /// Its valid suction points, best first.
+    grasps: Vec<Grasp>,
+}
+
+/// The wrist camera looks over `run`, beyond the edge of the overhead
+/// view: its image of the scene, and parcel mode's valid suction points in
+/// it against the table plane seen from there (known from the hand-eye
+/// calibration: the empty table rendered from the wrist's pose).
+fn wrist_look(
+    wrist: &WristCamera,
+    run: &EdgeRun,
+    tray: Option<&Bin>,
+    objects: &[RenderObject<'_>],
+    cfg: &ParcelConfig,
+    rng: &mut impl Rng,
+) -> WristLook {
+    let centre = run.world_p + run.world_outward * wrist.beyond_edge_m;
+    let world_T_camera = look_at(
+        &Point3::new(centre.x, centre.y, wrist.height_m),
+        &Point3::new(centre.x, centre.y, 0.0),
+    );
+    let k = &wrist.sensor.intrinsics;
+    let empty = render(k, &world_T_camera, tray, &[]);
+    let table = DepthImage {
+        width: empty.width,
+        height: empty.height,
+        data_m: empty.depth_m,
+    };
+    let rendering = render(k, &world_T_camera, tray, objects);
+    let depth = wrist.sensor.observe(&rendering, rng);
+    let up_camera = world_T_camera.inverse().rotation * Vector3::z();
+    let wrist_cfg = ParcelConfig {
+        sigma_at_1m_m: wrist.sensor.noise.sigma_at_1m_m,
+        ..*cfg
+    };
+    let grasps = parcel_grasps(&depth, &table, k, &up_camera, &wrist_cfg, GRASP_CANDIDATES)
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|g| g.valid)
+        .collect();
+    WristLook {
+        world_T_camera,
+        rendering,
+        grasps,
+    }
+}
+
+/// A grasp attempt: where the cup goes, and what the judge needs.
+#[allow(non_snake_case)] // frame names follow the project convention
+struct Attempt {
+    /// The cup's centre, world frame.
+    world_p: Point3<f64>,
+    /// The approach direction, world frame.
+    world_z: Vector3<f64>,
+    /// Instance id under the suction point in the camera that found it.
+    id: u16,
+    /// The judge camera's pose (straight above that camera).
+    judge_T: Isometry3<f64>,
+}
+
+impl Attempt {
+    /// The attempt at grasp `g`, found by camera `k` at `world_T_camera` in
+    /// the scene it saw as `seen`.
+    fn of(
+        g: &Grasp,
+        k: &Intrinsics,
+        world_T_camera: &Isometry3<f64>,
+        seen: &Rendering,
+        judge_T: Isometry3<f64>,
+    ) -> Self {
+        let col = (g.pixel[0] as u32).min(k.width - 1);
+        let row = (g.pixel[1] as u32).min(k.height - 1);
+        Self {
+            world_p: world_T_camera * Point3::from(g.camera_T_grasp.translation.vector),
+            world_z: world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z()),
+            id: seen.instance[(row * k.width + col) as usize],
+            judge_T,
+        }
+    }
+}
+
 /// Result of one scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScenarioReport {
@@ -290,6 +508,12 @@ pub struct ScenarioReport {
     /// Parcels still in view when the runs ended (the robot gave up or ran
     /// out of its 3 N + 5 actions).
     pub left_in_view: usize,
+    /// Looks of the wrist camera over a parcel running over the edge of the
+    /// overhead view ([`WristCamera`]).
+    pub wrist_looks: usize,
+    /// Grasp attempts at suction points the wrist camera found (included in
+    /// the attempts).
+    pub wrist_attempts: usize,
     /// Failed grasp attempts by the judge's reason.
     pub failures: FailureCounts,
     /// Successful picks of a parcel with less than [`TOP_VISIBLE_FRACTION`]
@@ -357,6 +581,10 @@ pub struct ClearingReport {
     /// Over all scenarios: successful picks of a parcel something leans on
     /// ([`ScenarioReport::picks_side_occluded`]).
     pub picks_side_occluded: usize,
+    /// Over all scenarios: looks of the wrist camera.
+    pub wrist_looks: usize,
+    /// Over all scenarios: grasp attempts at suction points the wrist camera found.
+    pub wrist_attempts: usize,
 }
 
 /// Why the ground-truth judge refused a pick.
@@ -504,9 +732,23 @@ pub fn judge_pick(
     Ok(idx)
 }
 
-/// Runs `runs` clearing runs for each count in `scenarios`, on the open
-/// table or in `tray` (its rim a static collider, rendered in depth and in
-/// the table calibration). A pile with a parcel that came to rest outside
+/// The clearing cell: what the robot sees with, how it picks, and where
+/// the parcels lie.
+#[derive(Debug, Clone, Copy)]
+pub struct Cell<'a> {
+    /// The overhead camera, [`CAMERA_HEIGHT_M`] above the table.
+    pub sensor: &'a Sensor,
+    /// Parcel mode's parameters for it.
+    pub cfg: &'a ParcelConfig,
+    /// A tray with a rim ([`TRAY`]), or `None` for the open table.
+    pub tray: Option<&'a Bin>,
+    /// The wrist camera, or `None` to clear with the overhead camera alone.
+    pub wrist: Option<&'a WristCamera>,
+}
+
+/// Runs `runs` clearing runs for each count in `scenarios` in `cell`, on
+/// the open table or in its tray (its rim a static collider, rendered in
+/// depth and in the table calibration). A pile with a parcel that came to rest outside
 /// the camera's view is dropped again (up to [`MAX_DROPS`] times; the report
 /// counts these piles).
 ///
@@ -521,19 +763,25 @@ pub fn judge_pick(
 /// grasp within [`RETRY_RADIUS_M`] of a failed one gives way to other grasps
 /// and then to a push. Until its next successful pick it also remembers
 /// where its tool came down, and a push is planned from a new place first.
-/// The same again only when nothing else is left. A run ends when the robot
-/// sees no parcel, finds neither a grasp nor a push, or has used 3 N + 5
-/// actions; it counts as cleared only when no parcel is left on the table,
-/// in view or not.
+/// The same again only when nothing else is left. With neither a grasp
+/// nor a push, the wrist camera looks beyond the edge of the view where a
+/// parcel runs over it ([`edge_runs`]). A run ends when the robot sees no
+/// parcel, finds nothing to grasp or push, or has used 3 N + 5 actions; it
+/// counts as cleared only when no parcel is left on the table, in view or
+/// not.
 pub fn run(
     scenarios: &[usize],
     runs: usize,
     seed: u64,
-    sensor: &Sensor,
-    cfg: &ParcelConfig,
-    tray: Option<&Bin>,
+    cell: &Cell<'_>,
     mut progress: impl FnMut(),
 ) -> ClearingReport {
+    let Cell {
+        sensor,
+        cfg,
+        tray,
+        wrist,
+    } = *cell;
     let k = sensor.intrinsics;
     let world_T_camera = look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
     let camera_T_world = world_T_camera.inverse();
@@ -547,12 +795,14 @@ pub fn run(
     let (mut all_first, mut all_cleared, mut all_runs) = (0usize, 0usize, 0usize);
     let mut all_failures = FailureCounts::default();
     let mut all_side_occluded = 0usize;
+    let (mut all_looks, mut all_wrist_attempts) = (0usize, 0usize);
     for (si, &n) in scenarios.iter().enumerate() {
         let (mut attempts_sum, mut pushes_sum, mut picked_sum) = (0usize, 0usize, 0usize);
         let (mut cleared, mut first_ok) = (0usize, 0usize);
         let (mut out_of_view, mut in_view, mut dropped_out) = (0usize, 0usize, 0usize);
         let mut redropped = 0usize;
         let mut side_occluded = 0usize;
+        let (mut looks, mut wrist_attempts) = (0usize, 0usize);
         let mut failures = FailureCounts::default();
         for run_i in 0..runs {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -645,20 +895,59 @@ pub fn run(
                     })
                 };
                 let chosen = fresh.or_else(|| push.is_none().then(last_resort).flatten());
-                if let Some(g) = chosen {
+                // Neither a grasp nor a push in the overhead view, but a
+                // parcel runs over its edge: the wrist camera looks there.
+                let look = match (chosen, &push, wrist) {
+                    (None, None, Some(wrist)) => {
+                        edge_runs(&depth, &table, &k, &world_T_camera, cfg.min_height_m)
+                            .iter()
+                            .find_map(|edge| {
+                                looks += 1;
+                                let mut look = wrist_look(wrist, edge, tray, &robjs, cfg, &mut rng);
+                                let world_T = look.world_T_camera;
+                                look.grasps.retain(|g| {
+                                    memory.away_from_failures(
+                                        &(world_T
+                                            * Point3::from(g.camera_T_grasp.translation.vector)),
+                                    )
+                                });
+                                (!look.grasps.is_empty()).then_some((wrist, look))
+                            })
+                    }
+                    _ => None,
+                };
+                let attempt = match (chosen, &look) {
+                    (Some(g), _) => Some(Attempt::of(g, &k, &world_T_camera, &r, judge_T)),
+                    (None, Some((wrist, l))) => {
+                        let c = l.world_T_camera.translation.vector;
+                        Some(Attempt::of(
+                            &l.grasps[0],
+                            &wrist.sensor.intrinsics,
+                            &l.world_T_camera,
+                            &l.rendering,
+                            look_at(
+                                &Point3::new(c.x, c.y, JUDGE_HEIGHT_M),
+                                &Point3::new(c.x, c.y, 0.0),
+                            ),
+                        ))
+                    }
+                    _ => None,
+                };
+                if let Some(Attempt {
+                    world_p,
+                    world_z,
+                    id,
+                    judge_T: judge_T_here,
+                }) = attempt
+                {
                     attempts += 1;
-                    let judged = render(&judge_k, &judge_T, tray, &robjs);
+                    wrist_attempts += usize::from(chosen.is_none());
+                    let judged = render(&judge_k, &judge_T_here, tray, &robjs);
                     let judge = JudgeView {
                         k: &judge_k,
-                        world_T_camera: &judge_T,
+                        world_T_camera: &judge_T_here,
                         rendering: &judged,
                     };
-                    let col = (g.pixel[0] as u32).min(k.width - 1);
-                    let row = (g.pixel[1] as u32).min(k.height - 1);
-                    let id = r.instance[(row * k.width + col) as usize];
-                    let world_p = world_of(g);
-                    let world_z =
-                        world_T_camera.rotation * (g.camera_T_grasp.rotation * Vector3::z());
                     match judge_pick(&objects, id, &judge, &world_p, &world_z, cfg.cup_radius_m) {
                         Ok(local) => {
                             side_occluded += usize::from(
@@ -747,8 +1036,12 @@ pub fn run(
             dropped_out_of_view: dropped_out,
             left_out_of_view: out_of_view,
             left_in_view: in_view,
+            wrist_looks: looks,
+            wrist_attempts,
             failures,
         });
+        all_looks += looks;
+        all_wrist_attempts += wrist_attempts;
     }
     let all_failed = all_attempts - all_picked;
     let per = |x: usize| 100.0 * x as f64 / all_parcels.max(1) as f64;
@@ -760,6 +1053,8 @@ pub fn run(
         first_attempt_success_pct: per(all_first),
         failures: all_failures,
         picks_side_occluded: all_side_occluded,
+        wrist_looks: all_looks,
+        wrist_attempts: all_wrist_attempts,
     }
 }
 
@@ -818,6 +1113,10 @@ pub fn format_table(r: &ClearingReport) -> String {
         "picks of a parcel something leans on (its faces within {UPWARD_FACE_MAX_TILT_DEG:.0}° of up free): {}\n",
         r.picks_side_occluded
     ));
+    s.push_str(&format!(
+        "wrist camera: {} looks over the edge of the view, {} grasp attempts from them\n",
+        r.wrist_looks, r.wrist_attempts
+    ));
     s
 }
 
@@ -859,6 +1158,105 @@ mod tests {
         }
     }
 
+    /// A thin parcel lying over the edge of the overhead view, one corner
+    /// of its top in it (seed 15's last parcel): the overhead camera finds
+    /// no suction point, the run of parcel pixels along the image edge
+    /// points out of the view, and the wrist camera held over it finds one
+    /// that the judge lets through. A parcel wholly in view runs over no
+    /// edge.
+    #[test]
+    fn a_parcel_over_the_edge_of_the_view_is_picked_through_the_wrist_camera() {
+        let sensor = Sensor::zivid().with_width(960);
+        let k = sensor.intrinsics;
+        let cfg = ParcelConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..ParcelConfig::default()
+        };
+        let world_T_camera = look_at(&Point3::new(0.0, 0.0, CAMERA_HEIGHT_M), &Point3::origin());
+        let up_camera = world_T_camera.inverse().rotation * Vector3::z();
+        let edge_x_m = CAMERA_HEIGHT_M * f64::from(k.width) / (2.0 * k.fx);
+        let h = [0.075, 0.0525, 0.011];
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let mut rng = ChaCha8Rng::seed_from_u64(15);
+        let table = sensor.observe(&render(&k, &world_T_camera, None, &[]), &mut rng);
+        let seen = |pose: Isometry3<f64>, rng: &mut ChaCha8Rng| {
+            let robjs = [RenderObject {
+                shape: &shape,
+                world_T_object: pose,
+            }];
+            sensor.observe(&render(&k, &world_T_camera, None, &robjs), rng)
+        };
+        // Wholly in view: no run over an edge.
+        let inside = Isometry3::translation(0.2, 0.1, h[2]);
+        let depth = seen(inside, &mut rng);
+        assert!(edge_runs(&depth, &table, &k, &world_T_camera, cfg.min_height_m).is_empty());
+        // Its centre 65 mm beyond the +x edge, turned 30°: a corner in view.
+        let over = Isometry3::from_parts(
+            Translation3::new(edge_x_m + 0.065, 0.15, h[2]),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 30f64.to_radians()),
+        );
+        let depth = seen(over, &mut rng);
+        let overhead =
+            parcel_grasps(&depth, &table, &k, &up_camera, &cfg, GRASP_CANDIDATES).unwrap();
+        assert!(overhead.iter().all(|g| !g.valid), "{overhead:?}");
+        let runs = edge_runs(&depth, &table, &k, &world_T_camera, cfg.min_height_m);
+        assert_eq!(runs.len(), 1, "{runs:?}");
+        assert!(
+            (runs[0].world_outward - Vector3::x()).norm() < 1e-9,
+            "{runs:?}"
+        );
+        assert!((runs[0].world_p.x - edge_x_m).abs() < 0.01, "{runs:?}");
+        assert!((runs[0].world_p.z - 2.0 * h[2]).abs() < 0.002, "{runs:?}");
+        let wrist = WristCamera::default();
+        let objects = [(0usize, shape, over)];
+        let robjs = [RenderObject {
+            shape: &shape,
+            world_T_object: over,
+        }];
+        let look = wrist_look(&wrist, &runs[0], None, &robjs, &cfg, &mut rng);
+        let g = look
+            .grasps
+            .first()
+            .expect("the wrist camera finds a suction point");
+        let c = look.world_T_camera.translation.vector;
+        let a = Attempt::of(
+            g,
+            &wrist.sensor.intrinsics,
+            &look.world_T_camera,
+            &look.rendering,
+            look_at(
+                &Point3::new(c.x, c.y, JUDGE_HEIGHT_M),
+                &Point3::new(c.x, c.y, 0.0),
+            ),
+        );
+        assert_eq!(a.id, 1);
+        // On the parcel's top, well inside it.
+        let local = over.inverse() * a.world_p;
+        assert!(
+            local.x.abs() < h[0] - 0.015 && local.y.abs() < h[1] - 0.015,
+            "{local}"
+        );
+        assert!((local.z - h[2]).abs() < 0.002, "{local}");
+        let (judge_k, _) = judge_camera(&k);
+        let judged = render(&judge_k, &a.judge_T, None, &robjs);
+        let judge = JudgeView {
+            k: &judge_k,
+            world_T_camera: &a.judge_T,
+            rendering: &judged,
+        };
+        assert_eq!(
+            judge_pick(
+                &objects,
+                a.id,
+                &judge,
+                &a.world_p,
+                &a.world_z,
+                cfg.cup_radius_m
+            ),
+            Ok(0)
+        );
+    }
+
     /// Short clearing runs: every pile is cleared and most picks succeed first time.
     #[test]
     fn small_piles_are_cleared() {
@@ -868,7 +1266,13 @@ mod tests {
             ..ParcelConfig::default()
         };
         let mut runs = 0;
-        let r = run(&[1, 5], 2, 1, &sensor, &cfg, None, || runs += 1);
+        let cell = Cell {
+            sensor: &sensor,
+            cfg: &cfg,
+            tray: None,
+            wrist: None,
+        };
+        let r = run(&[1, 5], 2, 1, &cell, || runs += 1);
         assert_eq!(runs, 4);
         assert_eq!(r.scenarios.len(), 2);
         assert_eq!(r.cleared_pct, 100.0, "{r:?}");

@@ -211,11 +211,14 @@ struct Prepared {
     seg: segment::Segmentation,
 }
 
+/// Segments the parcel mask of `depth`, keeping regions of at least
+/// `min_cup_share` times the cup's area.
 fn prepare(
     depth: &DepthImage,
     table: &DepthImage,
     k: &Intrinsics,
     cfg: &ParcelConfig,
+    min_cup_share: f64,
 ) -> Result<Prepared, VisionError> {
     if table.width != depth.width || table.height != depth.height {
         return Err(VisionError::Depth(format!(
@@ -247,7 +250,7 @@ fn prepare(
     let crease = segment::default_crease(k, z_ref, sigma);
     let jump = segment::default_max_jump_m(k, z_ref, sigma);
     let cup_px = cfg.cup_radius_m * k.fx / z_ref;
-    let min_pixels = (std::f64::consts::PI * cup_px * cup_px) as usize;
+    let min_pixels = (min_cup_share * std::f64::consts::PI * cup_px * cup_px) as usize;
     let seg = segment::segment(depth, jump, &crease, min_pixels.max(10), Some(&mask));
     Ok(Prepared { sigma, cup_px, seg })
 }
@@ -264,7 +267,7 @@ pub fn parcel_grasps(
     cfg: &ParcelConfig,
     max_grasps: usize,
 ) -> Result<Vec<Grasp>, VisionError> {
-    let Prepared { sigma, cup_px, seg } = prepare(depth, table, k, cfg)?;
+    let Prepared { sigma, cup_px, seg } = prepare(depth, table, k, cfg, 1.0)?;
     let w = depth.width;
     let point = |i: u32| pixel_point(depth, k, i);
     let mut order: Vec<(f64, usize)> = seg
@@ -574,6 +577,12 @@ pub fn principal_axis_2d(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
 /// Pushes that would start within [`AVOID_RADIUS_M`] of a point in `avoid`
 /// (camera frame: the starts of pushes that did not help) are left out.
 /// `None` when no parcel is visible or none stands taller than its top is wide.
+///
+/// The regions are those parcel mode grasps from (at least the cup's area)
+/// first; when none of them gives a push, regions down to
+/// [`SMALL_TOP_CUP_SHARE`] of it too: a parcel standing on its narrowest
+/// side shows a top too small to hold the cup, and the grasps' segmentation
+/// drops it.
 pub fn topple_push(
     depth: &DepthImage,
     table: &DepthImage,
@@ -583,7 +592,51 @@ pub fn topple_push(
     tool_radius_m: f64,
     avoid: &[Point3<f64>],
 ) -> Result<Option<TopplePush>, VisionError> {
-    let Prepared { seg, .. } = prepare(depth, table, k, cfg)?;
+    for (min_cup_share, small) in [
+        (1.0, None),
+        (SMALL_TOP_CUP_SHARE, Some(SMALL_TOP_MIN_WIDTH_M)),
+    ] {
+        let Prepared { seg, .. } = prepare(depth, table, k, cfg, min_cup_share)?;
+        let push = push_from(
+            &seg,
+            small,
+            depth,
+            table,
+            k,
+            up_camera,
+            tool_radius_m,
+            avoid,
+        );
+        if push.is_some() {
+            return Ok(push);
+        }
+    }
+    Ok(None)
+}
+
+/// Smallest region, as a share of the cup's area, that [`topple_push`]
+/// considers when no region large enough to hold the cup gives a push: a
+/// disc of half the cup's radius.
+pub const SMALL_TOP_CUP_SHARE: f64 = 0.25;
+/// Narrowest top, as [`TopplePush::top_width_m`] measures it, of a region
+/// smaller than the cup that [`topple_push`] pushes, metres. The narrowest
+/// parcel, 20 mm, measures about 10 mm (the segmentation erodes its
+/// borders); slivers of faces seen between parcels measure 1–2 mm.
+pub const SMALL_TOP_MIN_WIDTH_M: f64 = 0.006;
+
+/// [`topple_push`] on the regions of `seg`; with `small_min_width_m`, only
+/// on top faces (not the upper edge of a steep face) at least that wide.
+#[allow(clippy::too_many_arguments)]
+fn push_from(
+    seg: &segment::Segmentation,
+    small_min_width_m: Option<f64>,
+    depth: &DepthImage,
+    table: &DepthImage,
+    k: &Intrinsics,
+    up_camera: &Vector3<f64>,
+    tool_radius_m: f64,
+    avoid: &[Point3<f64>],
+) -> Option<TopplePush> {
     let up = up_camera.normalize();
     let (e1, e2) = fit::orthonormal_pair(&up);
     let (w, h) = (depth.width, depth.height);
@@ -612,7 +665,7 @@ pub fn topple_push(
             })
             .collect();
         if hs.is_empty() {
-            return Ok(None);
+            return None;
         }
         let mid = hs.len() / 2;
         *hs.select_nth_unstable_by(mid, f64::total_cmp).1
@@ -753,6 +806,9 @@ pub fn topple_push(
         let length = ahi - alo + pixel_m;
         let ratio = top / width;
         if top_face && ratio < MIN_TOPPLE_RATIO {
+            continue;
+        }
+        if small_min_width_m.is_some_and(|min_width| !top_face || width < min_width) {
             continue;
         }
         // Centre of the top face (camera frame) and its height above the table.
@@ -924,7 +980,7 @@ pub fn topple_push(
             ));
         }
     }
-    Ok(best.map(|b| b.1))
+    best.map(|b| b.1)
 }
 
 #[cfg(test)]
@@ -980,8 +1036,16 @@ mod tests {
     fn frame(
         boxes: &[([f64; 3], Isometry3<f64>)],
     ) -> (Intrinsics, Isometry3<f64>, DepthImage, DepthImage) {
+        frame_from(boxes, 1.25)
+    }
+
+    /// Depth and table images of boxes on the table, seen from `height_m` above.
+    fn frame_from(
+        boxes: &[([f64; 3], Isometry3<f64>)],
+        height_m: f64,
+    ) -> (Intrinsics, Isometry3<f64>, DepthImage, DepthImage) {
         let k = Sensor::zivid().with_width(960).intrinsics;
-        let world_T_camera = look_at(&Point3::new(0.0, 0.0, 1.25), &Point3::origin());
+        let world_T_camera = look_at(&Point3::new(0.0, 0.0, height_m), &Point3::origin());
         let shapes: Vec<Shape> = boxes
             .iter()
             .map(|(h, _)| Shape::Cuboid { half_extents_m: *h })
@@ -1124,6 +1188,34 @@ mod tests {
         assert!(push.room_m >= 0.13, "{push:?}");
     }
 
+    /// An 84 × 60 × 21 mm box standing on its 60 × 21 mm side, seen from
+    /// the clearing cell's 1.65 m: its top, eroded at the borders, is
+    /// smaller than the cup, so the grasps' segmentation gives no push. The push planner looks at smaller regions too and
+    /// pushes it over across its 21 mm width.
+    #[test]
+    fn a_parcel_standing_on_its_narrowest_side_is_pushed_over() {
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 20f64.to_radians());
+        let standing = (
+            [0.03, 0.0105, 0.042],
+            Isometry3::from_parts(Translation3::new(0.1, -0.05, 0.042), yaw),
+        );
+        let (k, world_T_camera, depth, table) = frame_from(&[standing], 1.65);
+        let up = world_T_camera.inverse().rotation * Vector3::z();
+        let cfg = ParcelConfig::default();
+        assert!(parcel_grasps(&depth, &table, &k, &up, &cfg, 4)
+            .unwrap()
+            .is_empty());
+        let Prepared { seg, .. } = prepare(&depth, &table, &k, &cfg, 1.0).unwrap();
+        assert!(push_from(&seg, None, &depth, &table, &k, &up, 0.01, &[]).is_none());
+        let push = topple_push(&depth, &table, &k, &up, &cfg, 0.01, &[])
+            .unwrap()
+            .expect("a push");
+        let dir = world_T_camera.rotation * push.direction;
+        assert!(dir.dot(&(yaw * Vector3::x())).abs() < 0.05, "{dir}");
+        assert!((push.top_height_m - 0.084).abs() < 0.004, "{push:?}");
+        assert!(push.top_width_m < 0.021, "{push:?}");
+    }
+
     #[test]
     fn a_broad_flat_parcel_is_not_pushed() {
         let (k, world_T_camera, depth, table) =
@@ -1146,7 +1238,7 @@ mod tests {
         table: &DepthImage,
         p: Point3<f64>,
     ) -> (segment::Segmentation, u32) {
-        let Prepared { seg, .. } = prepare(depth, table, k, &ParcelConfig::default()).unwrap();
+        let Prepared { seg, .. } = prepare(depth, table, k, &ParcelConfig::default(), 1.0).unwrap();
         let (c, r) = k.pixel_of(&(world_T_camera.inverse() * p)).unwrap();
         let id = seg.labels[(r * k.width + c) as usize];
         assert_ne!(id, segment::NO_SEGMENT);
