@@ -82,7 +82,12 @@ pub fn load_urdf_file(path: &Path, base_link: &str, tip_link: &str) -> Result<Ro
 /// acceleration limit get [`DEFAULT_ACC_RAD_S2`]; jerk limits are 20× the
 /// acceleration limits.
 pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robot, UrdfError> {
-    let model = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse(e.to_string()))?;
+    let model = urdf_rs::read_from_string(text).map_err(|e| {
+        UrdfError::Parse(match locate_bad_number(text) {
+            Some(where_) => format!("{where_} ({e})"),
+            None => e.to_string(),
+        })
+    })?;
     for link in [base_link, tip_link] {
         if !model.links.iter().any(|l| l.name == link) {
             return Err(UrdfError::UnknownLink(link.to_string()));
@@ -191,6 +196,116 @@ pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robo
     })
 }
 
+/// The numeric attributes of URDF elements and how many numbers each holds.
+const NUMERIC_ATTRIBUTES: &[(&str, &[(&str, usize)])] = &[
+    ("origin", &[("xyz", 3), ("rpy", 3)]),
+    ("axis", &[("xyz", 3)]),
+    (
+        "limit",
+        &[
+            ("lower", 1),
+            ("upper", 1),
+            ("effort", 1),
+            ("velocity", 1),
+            ("acceleration", 1),
+        ],
+    ),
+    ("dynamics", &[("damping", 1), ("friction", 1)]),
+    (
+        "safety_controller",
+        &[
+            ("soft_lower_limit", 1),
+            ("soft_upper_limit", 1),
+            ("k_position", 1),
+            ("k_velocity", 1),
+        ],
+    ),
+    ("calibration", &[("rising", 1), ("falling", 1)]),
+    ("mimic", &[("multiplier", 1), ("offset", 1)]),
+    ("mass", &[("value", 1)]),
+    (
+        "inertia",
+        &[
+            ("ixx", 1),
+            ("ixy", 1),
+            ("ixz", 1),
+            ("iyy", 1),
+            ("iyz", 1),
+            ("izz", 1),
+        ],
+    ),
+    ("box", &[("size", 3)]),
+    ("cylinder", &[("radius", 1), ("length", 1)]),
+    ("sphere", &[("radius", 1)]),
+    ("mesh", &[("scale", 3)]),
+    ("color", &[("rgba", 4)]),
+];
+
+/// Where a URDF that `urdf-rs` refuses holds a number that is not one: the
+/// first numeric attribute ([`NUMERIC_ATTRIBUTES`]) that does not parse as
+/// its count of numbers, with its line and the joint or link it belongs to.
+/// `None` when every one parses (the file is wrong in another way).
+fn locate_bad_number(text: &str) -> Option<String> {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(text);
+    // The joint or link being read: `joint `j4``.
+    let mut owner: Option<String> = None;
+    loop {
+        let at = reader.buffer_position();
+        let (e, empty) = match reader.read_event() {
+            Ok(Event::Start(e)) => (e, false),
+            Ok(Event::Empty(e)) => (e, true),
+            Ok(Event::End(e)) => {
+                if matches!(e.name().as_ref(), b"joint" | b"link") {
+                    owner = None;
+                }
+                continue;
+            }
+            Ok(Event::Eof) | Err(_) => return None,
+            Ok(_) => continue,
+        };
+        let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+        let attribute = |key: &str| {
+            e.attributes()
+                .flatten()
+                .find(|a| a.key.as_ref() == key.as_bytes())
+                .and_then(|a| a.unescape_value().ok().map(|v| v.into_owned()))
+        };
+        if (tag == "joint" || tag == "link") && !empty {
+            owner = Some(format!(
+                "{tag} `{}`",
+                attribute("name").unwrap_or_else(|| "?".into())
+            ));
+            continue;
+        }
+        let Some((_, numeric)) = NUMERIC_ATTRIBUTES.iter().find(|(t, _)| *t == tag) else {
+            continue;
+        };
+        for (key, count) in numeric.iter() {
+            let Some(value) = attribute(key) else {
+                continue;
+            };
+            let numbers: Vec<&str> = value.split_whitespace().collect();
+            let bad = numbers.iter().find(|n| n.parse::<f64>().is_err());
+            let what = match bad {
+                Some(n) => format!("`{n}` is not a number"),
+                None if numbers.len() != *count => {
+                    format!("{} numbers where {count} belong", numbers.len())
+                }
+                None => continue,
+            };
+            let line = 1 + text[..(at as usize).min(text.len())]
+                .bytes()
+                .filter(|b| *b == b'\n')
+                .count();
+            let owner = owner.as_deref().map_or(String::new(), |o| format!(", {o}"));
+            return Some(format!(
+                "line {line}{owner}, <{tag} {key}=\"{value}\">: {what}"
+            ));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -217,5 +332,44 @@ mod tests {
         );
         let e = load_urdf_str(&text, "base_link", "tool0").unwrap_err();
         assert!(matches!(e, UrdfError::NotConnected { .. }), "{e}");
+    }
+
+    /// A number that is not one is named by line, joint or link, element and
+    /// attribute; `urdf-rs` alone says only "invalid float literal".
+    #[test]
+    fn a_bad_number_names_its_line_joint_and_attribute() {
+        let text = |limit: &str, origin: &str, size: &str| {
+            format!(
+                "<robot name=\"r\">\n<link name=\"base_link\"><collision><geometry>\
+                 <box size=\"{size}\"/></geometry></collision></link>\n<link name=\"l1\"/>\n\
+                 <joint name=\"j1\" type=\"revolute\">\n<parent link=\"base_link\"/>\
+                 <child link=\"l1\"/>\n<origin xyz=\"{origin}\" rpy=\"0 0 0\"/>\n\
+                 <axis xyz=\"0 0 1\"/>\n<limit {limit} effort=\"1\" velocity=\"1\"/>\n</joint>\n</robot>"
+            )
+        };
+        let message = |t: String| match load_urdf_str(&t, "base_link", "l1").unwrap_err() {
+            UrdfError::Parse(m) => m,
+            other => panic!("{other}"),
+        };
+        let good_limit = r#"lower="-3" upper="3""#;
+        let m = message(text(r#"lower="-3" upper="3e""#, "0 0 0.1", "1 1 1"));
+        assert!(
+            m.starts_with(r#"line 8, joint `j1`, <limit upper="3e">: `3e` is not a number"#),
+            "{m}"
+        );
+        let m = message(text(good_limit, "0 0", "1 1 1"));
+        assert!(
+            m.starts_with(r#"line 6, joint `j1`, <origin xyz="0 0">: 2 numbers where 3 belong"#),
+            "{m}"
+        );
+        let m = message(text(good_limit, "0 0 0.1", "1 x 1"));
+        assert!(
+            m.starts_with(r#"line 2, link `base_link`, <box size="1 x 1">: `x`"#),
+            "{m}"
+        );
+        // The same file with good numbers loads as far as its chain.
+        let e =
+            load_urdf_str(&text(good_limit, "0 0 0.1", "1 1 1"), "base_link", "l1").unwrap_err();
+        assert!(matches!(e, UrdfError::WrongDof { found: 1, .. }), "{e}");
     }
 }

@@ -218,4 +218,31 @@ fn csv_errors_name_line_and_column() {
     let err =
         plan_csv_throw(&robot, &samples, &q_at(0.0), &CsvThrowSettings::default()).unwrap_err();
     assert_eq!(err, CsvThrowError::NoRelease);
+
+    // A pose out of reach on the CSV's line 42 (sample 40: the header is
+    // line 1) is named by its line, not only by its 0-based index.
+    let far: String = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 41 {
+                let f: Vec<&str> = l.split(',').collect();
+                format!("{},3.0,{}\n", f[0], f[2..].join(","))
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    let samples = parse_throw_csv(&far).unwrap();
+    assert_eq!(samples[40].line, 42);
+    let err =
+        plan_csv_throw(&robot, &samples, &q_at(0.0), &CsvThrowSettings::default()).unwrap_err();
+    assert!(
+        matches!(err, CsvThrowError::Follow { line: Some(42), .. }),
+        "{err}"
+    );
+    assert!(
+        err.to_string().starts_with("line 42: waypoint 40: "),
+        "{err}"
+    );
 }

@@ -67,6 +67,9 @@ pub enum VisionError {
         /// Why it is rejected.
         reason: String,
     },
+    /// A file whose top level is not the layout its format asks for.
+    #[error("{0}")]
+    Layout(String),
     /// A detection box that is outside the image or malformed.
     #[error("detection {index}: {reason}")]
     Detection {

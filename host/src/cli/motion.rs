@@ -463,7 +463,8 @@ impl MotionCommand {
                             lead_s: latency_s,
                             ..CsvThrowSettings::default()
                         };
-                        let plan = plan_csv_throw(&robot, &samples, &from, &settings)?;
+                        let plan = plan_csv_throw(&robot, &samples, &from, &settings)
+                            .with_context(|| format!("{}", path.display()))?;
                         let summary = format!(
                             "CSV throw of {:.3} s, release at {:.3} s, predicted landing ({:.3}, {:.3}, {:.3}) m",
                             plan.trajectory.duration_s,

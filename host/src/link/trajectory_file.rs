@@ -205,8 +205,12 @@ pub enum TrajectoryFileError {
     #[error("release: {0}")]
     Release(String),
     /// Longer than the wire's u32 µs clock.
-    #[error("trajectory longer than {max_s} s")]
+    #[error("knot {knot} (t = {t_s} s): trajectory longer than {max_s} s")]
     TooLong {
+        /// The first knot beyond the limit.
+        knot: usize,
+        /// Its time, s.
+        t_s: f64,
         /// The limit, s.
         max_s: f64,
     },
@@ -370,7 +374,11 @@ impl TrajectoryRecord {
                 });
             }
             if k.t_s > max_s {
-                return Err(TrajectoryFileError::TooLong { max_s });
+                return Err(TrajectoryFileError::TooLong {
+                    knot: i,
+                    t_s: k.t_s,
+                    max_s,
+                });
             }
             let t_us = to_us(k.t_s);
             let ok = match previous_us {
@@ -714,6 +722,22 @@ mod tests {
             r.to_stream().unwrap_err(),
             TrajectoryFileError::Release(_)
         ));
+
+        // Beyond the wire's u32 µs clock (4294.97 s).
+        let mut r = record();
+        let last = r.knots.len() - 1;
+        r.knots[last].t_s = 5000.0;
+        r.duration_s = 5000.0;
+        let e = r.to_stream().unwrap_err();
+        assert!(
+            matches!(e, TrajectoryFileError::TooLong { knot, t_s, .. } if knot == last && t_s == 5000.0),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .starts_with(&format!("knot {last} (t = 5000 s)")),
+            "{e}"
+        );
     }
 
     #[test]

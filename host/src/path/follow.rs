@@ -70,6 +70,18 @@ pub enum FollowError {
     Spline(#[from] PathError),
 }
 
+impl FollowError {
+    /// The waypoint (index into the poses) the error is at, if it is at one.
+    pub fn waypoint(&self) -> Option<usize> {
+        match self {
+            Self::Ik { waypoint, .. }
+            | Self::Jump { waypoint, .. }
+            | Self::Singular { waypoint, .. } => Some(*waypoint),
+            Self::Spline(_) => None,
+        }
+    }
+}
+
 /// IK along `base_T_tcp` poses starting from `seed_rad`; returns one joint
 /// vector per pose.
 pub fn follow_poses(

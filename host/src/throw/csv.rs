@@ -28,6 +28,8 @@ pub struct ThrowSample {
     pub base_T_tcp: Isometry3<f64>,
     /// Release signal (the gripper lets go where it crosses 0.5).
     pub release: f64,
+    /// 1-based line of the CSV it was read from (0: not read from a file).
+    pub line: usize,
 }
 
 /// Why a throw CSV was rejected or could not be executed.
@@ -73,8 +75,13 @@ pub enum CsvThrowError {
     #[error("the release signal never crosses 0.5")]
     NoRelease,
     /// IK along the poses failed.
-    #[error("{0}")]
-    Follow(#[from] FollowError),
+    #[error("{}{source}", line.map_or(String::new(), |l| format!("line {l}: ")))]
+    Follow {
+        /// 1-based CSV line of the pose it failed at, when known.
+        line: Option<usize>,
+        /// Why.
+        source: FollowError,
+    },
     /// Building the joint path failed.
     #[error("joint path: {0}")]
     Path(#[from] PathError),
@@ -168,6 +175,7 @@ pub fn parse_throw_csv(text: &str) -> Result<Vec<ThrowSample>, CsvThrowError> {
                 UnitQuaternion::from_quaternion(q),
             ),
             release: v[8],
+            line,
         });
     }
     if out.len() < 2 {
@@ -256,7 +264,16 @@ pub fn plan_csv_throw(
     }
     let t_c = release_crossing_s(samples).ok_or(CsvThrowError::NoRelease)?;
     let poses: Vec<Isometry3<f64>> = samples.iter().map(|s| s.base_T_tcp).collect();
-    let qs = follow_poses(robot, &poses, seed_q_rad, &settings.follow)?;
+    let qs = follow_poses(robot, &poses, seed_q_rad, &settings.follow).map_err(|source| {
+        CsvThrowError::Follow {
+            line: source
+                .waypoint()
+                .and_then(|i| samples.get(i))
+                .map(|s| s.line)
+                .filter(|l| *l > 0),
+            source,
+        }
+    })?;
     let t0 = samples[0].t_s;
     // Path parameter = demonstration time, so the spline keeps its pacing.
     let s: Vec<f64> = samples.iter().map(|x| x.t_s - t0).collect();

@@ -35,12 +35,35 @@ impl Detections {
     /// Reads a detections file and checks every box against the image size.
     pub fn read(path: &Path, width: u32, height: u32) -> Result<Self, VisionError> {
         let text = std::fs::read_to_string(path).map_err(|e| VisionError::io(path, e))?;
-        let d: Self = serde_json::from_str(&text).map_err(|source| VisionError::Json {
-            path: path.into(),
-            source,
+        let d = Self::parse(&text).map_err(|e| match e {
+            VisionError::Json { source, .. } => VisionError::Json {
+                path: path.into(),
+                source,
+            },
+            other => other.in_file(path),
         })?;
         d.validate(width, height).map_err(|e| e.in_file(path))?;
         Ok(d)
+    }
+
+    /// Parses detections JSON text. A bare list of boxes is refused with
+    /// the layout it needs, not serde's "invalid type: sequence"; a JSON
+    /// error's path is left empty for [`Self::read`] to fill in.
+    fn parse(text: &str) -> Result<Self, VisionError> {
+        serde_json::from_str(text).map_err(|source| {
+            if text.trim_start().starts_with('[') {
+                VisionError::Layout(
+                    "the file holds a bare list; detections are an object \
+                     {\"detections\": [...]} (wrap the list in it)"
+                        .into(),
+                )
+            } else {
+                VisionError::Json {
+                    path: std::path::PathBuf::new(),
+                    source,
+                }
+            }
+        })
     }
 
     /// Rejects boxes that are not finite, empty, or outside the image.
@@ -101,6 +124,28 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("unknown field `clas`"), "{e}");
+    }
+
+    #[test]
+    fn a_bare_list_of_boxes_is_refused_with_the_layout_it_needs() {
+        let dir = std::env::temp_dir().join(format!("ballista-detlist-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("boxes.json");
+        std::fs::write(&path, r#"[{"class": "can", "bbox_px": [0, 0, 1, 1]}]"#).unwrap();
+        let e = Detections::read(&path, 640, 480).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: the file holds a bare list", path.display())),
+            "{e}"
+        );
+        assert!(e.contains(r#"{"detections": [...]}"#), "{e}");
+        // Corrupt JSON stays a JSON error naming the file.
+        std::fs::write(&path, r#"{"detections": [{"bbox_px": [0, 0, 1"#).unwrap();
+        let e = Detections::read(&path, 640, 480).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: invalid JSON", path.display())),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
