@@ -82,6 +82,8 @@ pub fn load_urdf_file(path: &Path, base_link: &str, tip_link: &str) -> Result<Ro
 /// acceleration limit get [`DEFAULT_ACC_RAD_S2`]; jerk limits are 20× the
 /// acceleration limits.
 pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robot, UrdfError> {
+    // Editors on some systems save UTF-8 with a byte-order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let model = urdf_rs::read_from_string(text).map_err(|e| {
         UrdfError::Parse(match locate_bad_number(text) {
             Some(where_) => format!("{where_} ({e})"),
@@ -243,27 +245,38 @@ const NUMERIC_ATTRIBUTES: &[(&str, &[(&str, usize)])] = &[
 
 /// Where a URDF that `urdf-rs` refuses holds a number that is not one: the
 /// first numeric attribute ([`NUMERIC_ATTRIBUTES`]) that does not parse as
-/// its count of numbers, with its line and the joint or link it belongs to.
-/// `None` when every one parses (the file is wrong in another way).
+/// its count of numbers, with its line and the joint, link or material it
+/// belongs to. Only the top-level `<joint>`, `<link>` and `<material>`
+/// elements are read, as `urdf-rs` reads only those (`<gazebo>` or
+/// `<transmission>` blocks are skipped). `None` when every number parses
+/// (the file is wrong in another way).
 fn locate_bad_number(text: &str) -> Option<String> {
     use quick_xml::events::Event;
     let mut reader = quick_xml::Reader::from_str(text);
-    // The joint or link being read: `joint `j4``.
-    let mut owner: Option<String> = None;
+    // Elements open around the next event (the root `<robot>` is depth 1).
+    let mut depth = 0usize;
+    // The open top-level element: its tag, and what it is called in a
+    // message (`joint `j4``), for the three that `urdf-rs` reads.
+    let mut top: Option<String> = None;
     loop {
-        let at = reader.buffer_position();
+        let at = usize::try_from(reader.buffer_position()).unwrap_or(usize::MAX);
         let (e, empty) = match reader.read_event() {
             Ok(Event::Start(e)) => (e, false),
             Ok(Event::Empty(e)) => (e, true),
-            Ok(Event::End(e)) => {
-                if matches!(e.name().as_ref(), b"joint" | b"link") {
-                    owner = None;
+            Ok(Event::End(_)) => {
+                depth = depth.saturating_sub(1);
+                if depth <= 1 {
+                    top = None;
                 }
                 continue;
             }
             Ok(Event::Eof) | Err(_) => return None,
             Ok(_) => continue,
         };
+        let level = depth;
+        if !empty {
+            depth += 1;
+        }
         let tag = String::from_utf8_lossy(e.name().as_ref()).into_owned();
         let attribute = |key: &str| {
             e.attributes()
@@ -271,13 +284,18 @@ fn locate_bad_number(text: &str) -> Option<String> {
                 .find(|a| a.key.as_ref() == key.as_bytes())
                 .and_then(|a| a.unescape_value().ok().map(|v| v.into_owned()))
         };
-        if (tag == "joint" || tag == "link") && !empty {
-            owner = Some(format!(
-                "{tag} `{}`",
-                attribute("name").unwrap_or_else(|| "?".into())
-            ));
+        if level == 1 {
+            if !empty && matches!(tag.as_str(), "joint" | "link" | "material") {
+                top = Some(format!(
+                    "{tag} `{}`",
+                    attribute("name").unwrap_or_else(|| "?".into())
+                ));
+            }
             continue;
         }
+        let Some(owner) = top.as_deref().filter(|_| level >= 2) else {
+            continue;
+        };
         let Some((_, numeric)) = NUMERIC_ATTRIBUTES.iter().find(|(t, _)| *t == tag) else {
             continue;
         };
@@ -294,13 +312,10 @@ fn locate_bad_number(text: &str) -> Option<String> {
                 }
                 None => continue,
             };
-            let line = 1 + text[..(at as usize).min(text.len())]
-                .bytes()
-                .filter(|b| *b == b'\n')
-                .count();
-            let owner = owner.as_deref().map_or(String::new(), |o| format!(", {o}"));
+            let before = &text.as_bytes()[..at.min(text.len())];
+            let line = 1 + before.iter().filter(|b| **b == b'\n').count();
             return Some(format!(
-                "line {line}{owner}, <{tag} {key}=\"{value}\">: {what}"
+                "line {line}, {owner}, <{tag} {key}=\"{value}\">: {what}"
             ));
         }
     }
@@ -365,6 +380,25 @@ mod tests {
         let m = message(text(good_limit, "0 0 0.1", "1 x 1"));
         assert!(
             m.starts_with(r#"line 2, link `base_link`, <box size="1 x 1">: `x`"#),
+            "{m}"
+        );
+        // With a byte-order mark the lines are the same.
+        let m = message(format!(
+            "\u{feff}{}",
+            text(r#"lower="-3" upper="3e""#, "0 0 0.1", "1 1 1")
+        ));
+        assert!(
+            m.starts_with("line 8, joint `j1`, <limit upper=\"3e\">"),
+            "{m}"
+        );
+        // A block urdf-rs skips is not blamed; the joint after it is.
+        let with_gazebo = text(r#"lower="-3" upper="3e""#, "0 0 0.1", "1 1 1").replace(
+            "<link name=\"l1\"/>",
+            "<link name=\"l1\"/><gazebo><origin xyz=\"a b c\"/></gazebo>",
+        );
+        let m = message(with_gazebo);
+        assert!(
+            m.starts_with("line 8, joint `j1`, <limit upper=\"3e\">"),
             "{m}"
         );
         // The same file with good numbers loads as far as its chain.

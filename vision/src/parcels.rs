@@ -68,8 +68,16 @@ pub fn judge_camera(k: &Intrinsics) -> (Intrinsics, Isometry3<f64>) {
     let height = (2.0 * half_height_m / JUDGE_PIXEL_M).ceil() as u32;
     let judge_k =
         Intrinsics::from_hfov(width, height, 2.0 * (half_width_m / JUDGE_HEIGHT_M).atan());
-    let judge_T = look_at(&Point3::new(0.0, 0.0, JUDGE_HEIGHT_M), &Point3::origin());
-    (judge_k, judge_T)
+    (judge_k, judge_pose_over(0.0, 0.0))
+}
+
+/// The judge camera's pose straight above the table point (`x_m`, `y_m`),
+/// [`JUDGE_HEIGHT_M`] up, oriented as [`judge_camera`]'s.
+pub fn judge_pose_over(x_m: f64, y_m: f64) -> Isometry3<f64> {
+    look_at(
+        &Point3::new(x_m, y_m, JUDGE_HEIGHT_M),
+        &Point3::new(x_m, y_m, 0.0),
+    )
 }
 
 /// Most drops of one pile while a parcel comes to rest out of the camera's view.
@@ -158,7 +166,12 @@ impl Memory {
                 self.sigma_at_1m_m,
             ) >= RETRY_CHANGED_FRACTION
         };
-        self.failed_grasps.retain(|f| !changed(&f.seen, &f.world_p));
+        // A spot outside this camera's view (a wrist camera's pick) cannot
+        // be seen to change: it is kept until the next successful pick.
+        let in_view =
+            |world_p: &Point3<f64>| self.k.pixel_of(&(self.camera_T_world * world_p)).is_some();
+        self.failed_grasps
+            .retain(|f| !in_view(&f.world_p) || !changed(&f.seen, &f.world_p));
         self.futile_pushes.retain(|f| !changed(&f.seen, &f.world_p));
         if let Some(world_p) = self.last_failure.take() {
             self.failed_grasps.push(Spot {
@@ -181,9 +194,12 @@ impl Memory {
         self.last_failure = Some(world_p);
     }
 
-    /// A parcel was picked.
+    /// A parcel was picked: failed spots outside the view are forgotten.
     fn picked(&mut self) {
         self.pushes_since_pick.clear();
+        let (k, camera_T_world) = (self.k, self.camera_T_world);
+        self.failed_grasps
+            .retain(|f| k.pixel_of(&(camera_T_world * f.world_p)).is_some());
     }
 
     /// A push is made from `camera_start`, in the scene seen in `before`.
@@ -312,7 +328,8 @@ pub struct EdgeRun {
 /// masks them) within [`EDGE_BAND_PX`] of the border of `depth`: one per
 /// stretch of an image edge, broken where no parcel pixel is seen for more
 /// than [`EDGE_GAP_PX`], at least [`EDGE_MIN_RUN_PX`] long; longest first.
-/// A parcel seen up to the border may go on beyond it.
+/// A parcel seen up to the border may go on beyond it. Empty when the two
+/// images differ in size.
 pub fn edge_runs(
     depth: &DepthImage,
     table: &DepthImage,
@@ -337,7 +354,12 @@ pub fn edge_runs(
         (w, |t, d, _, h| (t, h - 1 - d), Vector3::y()),
     ];
     let mut runs = Vec::new();
-    if depth.data_m.len() != table.data_m.len() || band == 0 {
+    let pixels = w as usize * h as usize;
+    if (table.width, table.height) != (w, h)
+        || depth.data_m.len() != pixels
+        || table.data_m.len() != pixels
+        || band == 0
+    {
         return runs;
     }
     for (len, at, out_camera) in edges {
@@ -398,6 +420,23 @@ struct WristLook {
     rendering: Rendering,
     /// Its valid suction points, best first.
     grasps: Vec<Grasp>,
+}
+
+impl WristLook {
+    /// The attempt at its best suction point, the judge's camera straight
+    /// above the wrist camera; `None` without one.
+    fn attempt(&self, wrist: &WristCamera) -> Option<Attempt> {
+        let c = self.world_T_camera.translation.vector;
+        self.grasps.first().map(|g| {
+            Attempt::of(
+                g,
+                &wrist.sensor.intrinsics,
+                &self.world_T_camera,
+                &self.rendering,
+                judge_pose_over(c.x, c.y),
+            )
+        })
+    }
 }
 
 /// The wrist camera looks over `run`, beyond the edge of the overhead
@@ -918,19 +957,7 @@ pub fn run(
                 };
                 let attempt = match (chosen, &look) {
                     (Some(g), _) => Some(Attempt::of(g, &k, &world_T_camera, &r, judge_T)),
-                    (None, Some((wrist, l))) => {
-                        let c = l.world_T_camera.translation.vector;
-                        Some(Attempt::of(
-                            &l.grasps[0],
-                            &wrist.sensor.intrinsics,
-                            &l.world_T_camera,
-                            &l.rendering,
-                            look_at(
-                                &Point3::new(c.x, c.y, JUDGE_HEIGHT_M),
-                                &Point3::new(c.x, c.y, 0.0),
-                            ),
-                        ))
-                    }
+                    (None, Some((wrist, l))) => l.attempt(wrist),
                     _ => None,
                 };
                 if let Some(Attempt {
@@ -1218,16 +1245,10 @@ mod tests {
             .grasps
             .first()
             .expect("the wrist camera finds a suction point");
-        let c = look.world_T_camera.translation.vector;
-        let a = Attempt::of(
-            g,
-            &wrist.sensor.intrinsics,
-            &look.world_T_camera,
-            &look.rendering,
-            look_at(
-                &Point3::new(c.x, c.y, JUDGE_HEIGHT_M),
-                &Point3::new(c.x, c.y, 0.0),
-            ),
+        let a = look.attempt(&wrist).expect("an attempt");
+        assert_eq!(
+            a.world_p,
+            look.world_T_camera * Point3::from(g.camera_T_grasp.translation.vector)
         );
         assert_eq!(a.id, 1);
         // On the parcel's top, well inside it.
@@ -1255,6 +1276,32 @@ mod tests {
             ),
             Ok(0)
         );
+    }
+
+    /// Seed 15's first 20-parcel run: a pick leaves the last parcel lying
+    /// over the edge of the view, one corner in it. The robot looks with the
+    /// wrist camera, picks it from there, and the run clears.
+    #[test]
+    fn the_wrist_camera_clears_a_parcel_left_over_the_edge_of_the_view() {
+        let sensor = Sensor::zivid().with_width(960);
+        let cfg = ParcelConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..ParcelConfig::default()
+        };
+        let wrist = WristCamera::default();
+        let cell = Cell {
+            sensor: &sensor,
+            cfg: &cfg,
+            tray: None,
+            wrist: Some(&wrist),
+        };
+        let r = run(&SCENARIO_PARCELS, 1, 15, &cell, || ());
+        let last = r.scenarios.last().unwrap();
+        assert_eq!(last.parcels, 20);
+        assert_eq!((last.wrist_looks, last.wrist_attempts), (1, 1), "{last:?}");
+        assert_eq!(last.cleared_pct, 100.0, "{last:?}");
+        assert_eq!((r.wrist_looks, r.wrist_attempts), (1, 1));
+        assert_eq!(r.cleared_pct, 100.0, "{r:?}");
     }
 
     /// Short clearing runs: every pile is cleared and most picks succeed first time.

@@ -46,23 +46,24 @@ impl Detections {
         Ok(d)
     }
 
-    /// Parses detections JSON text. A bare list of boxes is refused with
-    /// the layout it needs, not serde's "invalid type: sequence"; a JSON
-    /// error's path is left empty for [`Self::read`] to fill in.
+    /// Parses detections JSON text. A bare list of boxes (valid JSON whose
+    /// top level is an array) is refused with the layout it needs, not
+    /// serde's "invalid type: map, expected a sequence"; a JSON error's
+    /// path is left empty for [`Self::read`] to fill in.
     fn parse(text: &str) -> Result<Self, VisionError> {
-        serde_json::from_str(text).map_err(|source| {
-            if text.trim_start().starts_with('[') {
-                VisionError::Layout(
-                    "the file holds a bare list; detections are an object \
-                     {\"detections\": [...]} (wrap the list in it)"
-                        .into(),
-                )
-            } else {
-                VisionError::Json {
-                    path: std::path::PathBuf::new(),
-                    source,
-                }
-            }
+        if matches!(
+            serde_json::from_str::<serde_json::Value>(text),
+            Ok(serde_json::Value::Array(_))
+        ) {
+            return Err(VisionError::Layout(
+                "the file holds a bare list; detections are an object \
+                 {\"detections\": [...]} (wrap the list in it)"
+                    .into(),
+            ));
+        }
+        serde_json::from_str(text).map_err(|source| VisionError::Json {
+            path: std::path::PathBuf::new(),
+            source,
         })
     }
 
@@ -138,6 +139,19 @@ mod tests {
             "{e}"
         );
         assert!(e.contains(r#"{"detections": [...]}"#), "{e}");
+        // A cut-off list, or one with a trailing comma, is corrupt JSON, and
+        // a list of lists is not taken for the object.
+        for text in [r#"[{"bbox_px": [0, 0, 1, 1]},]"#, r#"[{"bbox_px": [0, 0"#] {
+            std::fs::write(&path, text).unwrap();
+            let e = Detections::read(&path, 640, 480).unwrap_err().to_string();
+            assert!(
+                e.starts_with(&format!("{}: invalid JSON", path.display())),
+                "{e}"
+            );
+        }
+        std::fs::write(&path, r#"[[{"bbox_px": [0, 0, 1, 1]}]]"#).unwrap();
+        let e = Detections::read(&path, 640, 480).unwrap_err().to_string();
+        assert!(e.contains("bare list"), "{e}");
         // Corrupt JSON stays a JSON error naming the file.
         std::fs::write(&path, r#"{"detections": [{"bbox_px": [0, 0, 1"#).unwrap();
         let e = Detections::read(&path, 640, 480).unwrap_err().to_string();
