@@ -62,7 +62,7 @@ pub enum VisionCommand {
         /// Number of scenes, 1..=1000000.
         #[arg(long, default_value_t = 10)]
         count: usize,
-        /// Object mix: mix10, mix20, mix50, mix100 (1..=N bottles and cans in a bin) or parcelsN.
+        /// Object mix: mix10, mix20, mix50, mix100 (1..=N bottles and cans in a bin, a random bottle share), evenmixN (even odds per object) or parcelsN.
         #[arg(long, default_value = "mix20")]
         preset: String,
         /// Output folder; it must not exist or be empty. Written in full or
@@ -128,6 +128,10 @@ pub enum VisionCommand {
         /// Image width (same field of view); default 960 (half Zivid One M resolution).
         #[arg(long, default_value_t = 960)]
         width: u32,
+        /// How the piles mix bottles and cans: random (a random bottle share
+        /// per pile) or even (each object a bottle or a can with even odds).
+        #[arg(long, default_value = "random")]
+        mixes: validate::Mixes,
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
@@ -347,6 +351,7 @@ impl VisionCommand {
                 seed,
                 sensor,
                 width,
+                mixes,
                 json,
             } => {
                 anyhow::ensure!(
@@ -367,7 +372,7 @@ impl VisionCommand {
                     ..EstimatorConfig::default()
                 };
                 let bar = progress_bar(scenes as u64, "scenes");
-                let report = validate::run(scenes, seed, &sensor, &cfg, |_| bar.inc(1));
+                let report = validate::run(scenes, seed, &sensor, &cfg, mixes, |_| bar.inc(1));
                 bar.finish_and_clear();
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report)?);

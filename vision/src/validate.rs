@@ -26,6 +26,42 @@ use serde::{Deserialize, Serialize};
 /// The seed's object-count presets.
 pub const PRESET_MAX_OBJECTS: [usize; 4] = [10, 20, 50, 100];
 
+/// How the protocol's piles mix bottles and cans (the seed's "randomized
+/// mixes" can be read either way).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mixes {
+    /// A random bottle share per pile ([`Preset::Mix`]): a pile of one
+    /// class alone, or one can among 99 bottles, is as likely as an even one.
+    #[default]
+    RandomShare,
+    /// Each object a bottle or a can with even odds ([`Preset::EvenMix`]).
+    EvenOdds,
+}
+
+impl Mixes {
+    /// The preset of a pile of at most `max_objects`.
+    pub fn preset(self, max_objects: usize) -> Preset {
+        match self {
+            Self::RandomShare => Preset::Mix { max_objects },
+            Self::EvenOdds => Preset::EvenMix { max_objects },
+        }
+    }
+}
+
+impl std::str::FromStr for Mixes {
+    type Err = String;
+
+    /// `random` or `even`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "random" => Ok(Self::RandomShare),
+            "even" => Ok(Self::EvenOdds),
+            _ => Err(format!("`{s}`: expected random or even")),
+        }
+    }
+}
+
 /// Smallest visible fraction of an exposed object.
 pub const EXPOSED_VISIBLE_FRACTION: f64 = 0.95;
 /// Largest tilt of an exposed can's broad-face normal from up, degrees (the
@@ -153,6 +189,8 @@ pub struct ValidationReport {
     pub scenes: usize,
     /// Seed of the scene set.
     pub seed: u64,
+    /// How the piles mix the classes.
+    pub mixes: Mixes,
 }
 
 /// Error of an inferred grasp against one reference: (position mm, rotation degrees).
@@ -211,12 +249,14 @@ pub fn can_references(
     out
 }
 
-/// Runs the protocol on `scenes` scenes; `progress` is called after each scene.
+/// Runs the protocol on `scenes` scenes of `mixes`; `progress` is called
+/// after each scene.
 pub fn run(
     scenes: usize,
     seed: u64,
     sensor: &Sensor,
     cfg: &EstimatorConfig,
+    mixes: Mixes,
     mut progress: impl FnMut(usize),
 ) -> ValidationReport {
     let classes = [ObjectClass::Bottle, ObjectClass::Can];
@@ -229,9 +269,7 @@ pub fn run(
     let mut valid_exposed = [0usize; 2];
     let (mut any_scenes, mut any_valid, mut any_correct) = (0usize, 0usize, 0usize);
     for i in 0..scenes {
-        let preset = Preset::Mix {
-            max_objects: PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
-        };
+        let preset = mixes.preset(PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)]);
         let config = SceneConfig::bin_overhead(preset, *sensor);
         let scene = generate_scene(&config, seed, i as u64);
         let view = &scene.views[0];
@@ -325,6 +363,7 @@ pub fn run(
         },
         scenes,
         seed,
+        mixes,
     }
 }
 
@@ -394,6 +433,10 @@ pub fn format_table(r: &ValidationReport) -> String {
         "any class, one run per scene: a valid grasp in {} of {} scenes ({:.2} %; seed's Statement 2: > 99 %), {} classified correctly\n",
         a.valid, a.scenes, a.valid_grasps_pct, a.classified_correctly
     ));
+    s.push_str(match r.mixes {
+        Mixes::RandomShare => "mixes: a random bottle share per pile\n",
+        Mixes::EvenOdds => "mixes: each object a bottle or a can with even odds\n",
+    });
     s
 }
 
@@ -448,7 +491,7 @@ mod tests {
             sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
             ..EstimatorConfig::default()
         };
-        let r = run(12, 1, &sensor, &cfg, |_| {});
+        let r = run(12, 1, &sensor, &cfg, Mixes::RandomShare, |_| {});
         // (report, position mm, rotation deg) targets per class.
         for (c, pos_mm, rot_deg) in [(&r.bottle, 2.0, 0.5), (&r.can, 2.0, 1.5)] {
             assert!(c.runs >= 5, "{c:?}");
@@ -502,6 +545,29 @@ mod tests {
         assert!(!exposed(&ann(ObjectClass::Bottle, about_x(90.0), 1.0), &up));
         assert!((tilt_deg(&ann(ObjectClass::Bottle, about_x(20.0), 1.0), &up) - 20.0).abs() < 1e-9);
         assert!(!exposed(&ann(ObjectClass::Parcel, about_x(0.0), 1.0), &up));
+    }
+
+    /// With even odds a pile of 20 seldom holds one class alone; with a
+    /// random share it often does.
+    #[test]
+    fn even_mixes_hold_both_classes_more_often_than_random_shares() {
+        use rand::SeedableRng;
+        let one_class = |mixes: Mixes| {
+            (0..400)
+                .filter(|&i| {
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i);
+                    let items = crate::scene::draw_objects(&mixes.preset(20), &mut rng);
+                    let cans = items.iter().filter(|o| o.0 == ObjectClass::Can).count();
+                    items.len() >= 10 && (cans == 0 || cans == items.len())
+                })
+                .count()
+        };
+        let (random, even) = (one_class(Mixes::RandomShare), one_class(Mixes::EvenOdds));
+        assert!(random >= 20, "{random} {even}");
+        assert!(even <= 2, "{random} {even}");
+        assert!(random > 10 * even.max(1), "{random} {even}");
+        assert_eq!("even".parse::<Mixes>(), Ok(Mixes::EvenOdds));
+        assert!("half".parse::<Mixes>().is_err());
     }
 
     #[test]

@@ -33,6 +33,13 @@ pub enum Preset {
         /// Upper bound on the object count.
         max_objects: usize,
     },
+    /// 1..=`max_objects` objects in the bin, each a bottle or a can with
+    /// even odds: the other reading of the seed's "randomized mixes", in
+    /// which a pile seldom holds one class alone.
+    EvenMix {
+        /// Upper bound on the object count.
+        max_objects: usize,
+    },
     /// Exactly `count` parcels of random sizes dropped on the table.
     Parcels {
         /// Parcel count.
@@ -43,7 +50,8 @@ pub enum Preset {
 impl std::str::FromStr for Preset {
     type Err = VisionError;
 
-    /// `mix10`, `mix20`, `mix50`, `mix100` (any number) or `parcelsN`.
+    /// `mix10`, `mix20`, `mix50`, `mix100` (any number), `evenmixN` or
+    /// `parcelsN`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let bad = |reason: &str| VisionError::SceneParameter {
             name: "preset".into(),
@@ -51,10 +59,12 @@ impl std::str::FromStr for Preset {
         };
         let (kind, n) = if let Some(n) = s.strip_prefix("mix") {
             ("mix", n)
+        } else if let Some(n) = s.strip_prefix("evenmix") {
+            ("evenmix", n)
         } else if let Some(n) = s.strip_prefix("parcels") {
             ("parcels", n)
         } else {
-            return Err(bad("expected mixN or parcelsN"));
+            return Err(bad("expected mixN, evenmixN or parcelsN"));
         };
         if n.is_empty() || !n.bytes().all(|b| b.is_ascii_digit()) {
             return Err(bad("the count is not a number"));
@@ -63,10 +73,10 @@ impl std::str::FromStr for Preset {
         if n == 0 || n > 500 {
             return Err(bad("the count must be 1..=500"));
         }
-        Ok(if kind == "mix" {
-            Self::Mix { max_objects: n }
-        } else {
-            Self::Parcels { count: n }
+        Ok(match kind {
+            "mix" => Self::Mix { max_objects: n },
+            "evenmix" => Self::EvenMix { max_objects: n },
+            _ => Self::Parcels { count: n },
         })
     }
 }
@@ -179,7 +189,7 @@ impl SceneConfig {
     /// A bin scene seen from straight above, as in the validation.
     pub fn bin_overhead(preset: Preset, sensor: Sensor) -> Self {
         let bin = match preset {
-            Preset::Mix { .. } => Some(Bin::VALIDATION),
+            Preset::Mix { .. } | Preset::EvenMix { .. } => Some(Bin::VALIDATION),
             Preset::Parcels { .. } => None,
         };
         Self {
@@ -306,9 +316,13 @@ pub fn random_parcel(rng: &mut impl Rng) -> Shape {
 /// The objects (class and shape) a preset asks for, before dropping.
 pub fn draw_objects(preset: &Preset, rng: &mut impl Rng) -> Vec<(ObjectClass, Shape)> {
     match *preset {
-        Preset::Mix { max_objects } => {
+        Preset::Mix { max_objects } | Preset::EvenMix { max_objects } => {
             let count = rng.random_range(1..=max_objects);
-            let bottle_share: f64 = rng.random();
+            let random_share: f64 = rng.random();
+            let bottle_share = match *preset {
+                Preset::EvenMix { .. } => 0.5,
+                _ => random_share,
+            };
             (0..count)
                 .map(|_| {
                     if rng.random::<f64>() < bottle_share {
@@ -521,6 +535,10 @@ mod tests {
         assert_eq!(
             "mix20".parse::<Preset>().unwrap(),
             Preset::Mix { max_objects: 20 }
+        );
+        assert_eq!(
+            "evenmix50".parse::<Preset>().unwrap(),
+            Preset::EvenMix { max_objects: 50 }
         );
     }
 
