@@ -18,15 +18,16 @@
 //! `cargo run --release -p ballista-vision --example exposed_objects -- 1000 [SEED] [-v]`
 //!
 //! `-v` prints every region overlapping an exposed object, not only the main
-//! one; `--only 3,17,42` looks at these scene indices only.
+//! one; `--only 3,17,42` looks at these scene indices only; `--even` uses the
+//! piles of `validate-grasps --mixes even`.
 
 use ballista_vision::grasp::collision::BinWalls;
 use ballista_vision::grasp::{
     estimate, explain, EstimatorConfig, Explanation, Frame, RegionOutcome,
 };
 use ballista_vision::scene::objects::ObjectClass;
-use ballista_vision::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor, View};
-use ballista_vision::validate::{exposed, tilt_deg, PRESET_MAX_OBJECTS};
+use ballista_vision::scene::{bop, generate_scene, Annotation, SceneConfig, Sensor, View};
+use ballista_vision::validate::{exposed, tilt_deg, Mixes, PRESET_MAX_OBJECTS};
 use nalgebra::Vector3;
 use std::collections::BTreeMap;
 
@@ -86,6 +87,12 @@ fn overlaps(view: &View, ex: &Explanation, index: usize) -> Vec<(usize, usize)> 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let verbose = args.iter().any(|a| a == "-v");
+    // `--even`: the piles of `validate-grasps --mixes even`.
+    let mixes = if args.iter().any(|a| a == "--even") {
+        Mixes::EvenOdds
+    } else {
+        Mixes::RandomShare
+    };
     // `--only 3,17,42`: look at these scene indices only.
     let only: Option<Vec<usize>> = args.iter().position(|a| a == "--only").map(|i| {
         args[i + 1]
@@ -123,9 +130,7 @@ fn main() {
         if only.as_ref().is_some_and(|o| !o.contains(&i)) {
             continue;
         }
-        let preset = Preset::Mix {
-            max_objects: PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
-        };
+        let preset = mixes.preset(PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)]);
         let config = SceneConfig::bin_overhead(preset, sensor);
         let scene = generate_scene(&config, seed, i as u64);
         let view = &scene.views[0];
