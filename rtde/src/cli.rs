@@ -17,7 +17,8 @@ use crate::sim::SimulatedUr;
 
 /// Controller version `ballista sim --rtde` reports unless told otherwise.
 pub const DEFAULT_CONTROLLER_VERSION: &str = "5.15.0.0";
-use crate::stream::{stream_rtde, Report, StreamOptions};
+use crate::stream::{stream_rtde_trajectory, Report, StreamOptions};
+use crate::trajectory::Trajectory;
 use crate::variables::ControllerVersion;
 
 /// The servoj options of `ballista stream TRAJ.json --rtde HOST[:PORT]`.
@@ -51,6 +52,18 @@ impl ServojArgs {
 
     /// Streams `traj` to the robot at `rtde` (`HOST[:PORT]`) and prints the report.
     pub fn stream(&self, traj: &Path, rtde: &str) -> anyhow::Result<Report> {
+        let trajectory = Trajectory::from_file(traj)?;
+        self.stream_trajectory(&trajectory, &traj.display().to_string(), rtde)
+    }
+
+    /// Streams `trajectory`, read from the file `name`, to the robot at
+    /// `rtde` (`HOST[:PORT]`) and prints the report.
+    pub fn stream_trajectory(
+        &self,
+        trajectory: &Trajectory,
+        name: &str,
+        rtde: &str,
+    ) -> anyhow::Result<Report> {
         let v = &self.joint_speed_limit_rad_s;
         let joint_speed_limit_rad_s: [f64; 6] = match v.len() {
             1 => [v[0]; 6],
@@ -70,8 +83,8 @@ impl ServojArgs {
             joint_speed_limit_rad_s,
             ..StreamOptions::default()
         };
-        let report = stream_rtde(traj, rtde, &options)
-            .with_context(|| format!("streaming {} to {rtde}", traj.display()))?;
+        let report = stream_rtde_trajectory(trajectory, rtde, &options)
+            .with_context(|| format!("streaming {name} to {rtde}"))?;
         println!("{}", summary(&report));
         Ok(report)
     }

@@ -37,4 +37,4 @@ pub mod variables;
 pub use robot_state::{ControllerIo, RobotSnapshot, RobotStateProvider};
 
 pub use server::{Pace, RtdeServer, ServerConfig};
-pub use stream::{stream_rtde, Report, StreamOptions};
+pub use stream::{stream_rtde, stream_rtde_trajectory, Report, StreamOptions};

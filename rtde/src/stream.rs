@@ -635,12 +635,21 @@ pub fn stream_rtde(
     addr: &str,
     options: &StreamOptions,
 ) -> anyhow::Result<Report> {
-    let trajectory = Trajectory::from_file(traj_path)?;
+    stream_rtde_trajectory(&Trajectory::from_file(traj_path)?, addr, options)
+}
+
+/// Streams a trajectory already read to the robot at `addr` (`HOST[:PORT]`)
+/// on a runtime of its own and returns the report.
+pub fn stream_rtde_trajectory(
+    trajectory: &Trajectory,
+    addr: &str,
+    options: &StreamOptions,
+) -> anyhow::Result<Report> {
     let addr = parse_address(addr)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    Ok(rt.block_on(stream_trajectory(&addr, &trajectory, options))?)
+    Ok(rt.block_on(stream_trajectory(&addr, trajectory, options))?)
 }
 
 #[cfg(test)]

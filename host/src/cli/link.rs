@@ -135,12 +135,19 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
         );
     }
     if let Some(addr) = &args.port.rtde {
-        // The serial and TCP path's file checks first (derivatives, release
+        // One read of the file, so what streams is what was checked: the
+        // serial and TCP path's file checks first (derivatives, release
         // tolerance and its place on the path), then the RTDE client's own.
-        TrajectoryRecord::read(&args.trajectory)?
+        let path = &args.trajectory;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        TrajectoryRecord::parse(&text, path)?
             .to_stream()
-            .with_context(|| format!("{}", args.trajectory.display()))?;
-        args.servoj.stream(&args.trajectory, addr)?;
+            .with_context(|| format!("{}", path.display()))?;
+        let trajectory = ballista_rtde::trajectory::Trajectory::from_json(&text)
+            .with_context(|| format!("{}", path.display()))?;
+        args.servoj
+            .stream_trajectory(&trajectory, &path.display().to_string(), addr)?;
         return Ok(());
     }
     if args.lead_ms == 0 || args.lead_ms > MAX_LEAD_MS {

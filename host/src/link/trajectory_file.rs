@@ -312,13 +312,19 @@ impl TrajectoryRecord {
 
     /// Reads and parses a file (not yet validated).
     pub fn read(path: &Path) -> Result<Self, TrajectoryFileError> {
-        let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| TrajectoryFileError::Io {
-            path: name.clone(),
+            path: path.display().to_string(),
             source,
         })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses the text of the file at `path` (not yet validated; `path`
+    /// names it in errors).
+    pub fn parse(text: &str, path: &Path) -> Result<Self, TrajectoryFileError> {
+        let name = path.display().to_string();
         let value: serde_json::Value =
-            serde_json::from_str(&text).map_err(|source| TrajectoryFileError::Json {
+            serde_json::from_str(text).map_err(|source| TrajectoryFileError::Json {
                 path: name.clone(),
                 source,
             })?;
