@@ -27,7 +27,7 @@ use ballista_vision::grasp::{
 };
 use ballista_vision::scene::objects::ObjectClass;
 use ballista_vision::scene::{bop, generate_scene, Annotation, SceneConfig, Sensor, View};
-use ballista_vision::validate::{exposed, tilt_deg, Mixes, PRESET_MAX_OBJECTS};
+use ballista_vision::validate::{exposed, preset_max_objects, tilt_deg, Mixes};
 use nalgebra::Vector3;
 use std::collections::BTreeMap;
 
@@ -130,7 +130,7 @@ fn main() {
         if only.as_ref().is_some_and(|o| !o.contains(&i)) {
             continue;
         }
-        let preset = mixes.preset(PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)]);
+        let preset = mixes.preset(preset_max_objects(i, scenes));
         let config = SceneConfig::bin_overhead(preset, sensor);
         let scene = generate_scene(&config, seed, i as u64);
         let view = &scene.views[0];
@@ -190,7 +190,7 @@ fn main() {
             if is_exposed && !valid {
                 println!(
                     "scene {i} (mix{}, {} objects) {}: {} exposed, no valid grasp",
-                    PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)],
+                    preset_max_objects(i, scenes),
                     scene.objects.len(),
                     class.name(),
                     exposed_objects.len()

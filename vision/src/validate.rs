@@ -26,6 +26,12 @@ use serde::{Deserialize, Serialize};
 /// The seed's object-count presets.
 pub const PRESET_MAX_OBJECTS: [usize; 4] = [10, 20, 50, 100];
 
+/// The object-count bound of scene `index` of `scenes`: N/4 scenes per
+/// preset of [`PRESET_MAX_OBJECTS`], in order.
+pub fn preset_max_objects(index: usize, scenes: usize) -> usize {
+    PRESET_MAX_OBJECTS[(index * 4 / scenes.max(1)).min(3)]
+}
+
 /// How the protocol's piles mix bottles and cans (the seed's "randomized
 /// mixes" can be read either way).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -269,7 +275,7 @@ pub fn run(
     let mut valid_exposed = [0usize; 2];
     let (mut any_scenes, mut any_valid, mut any_correct) = (0usize, 0usize, 0usize);
     for i in 0..scenes {
-        let preset = mixes.preset(PRESET_MAX_OBJECTS[(i * 4 / scenes.max(1)).min(3)]);
+        let preset = mixes.preset(preset_max_objects(i, scenes));
         let config = SceneConfig::bin_overhead(preset, *sensor);
         let scene = generate_scene(&config, seed, i as u64);
         let view = &scene.views[0];

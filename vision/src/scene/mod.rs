@@ -318,10 +318,12 @@ pub fn draw_objects(preset: &Preset, rng: &mut impl Rng) -> Vec<(ObjectClass, Sh
     match *preset {
         Preset::Mix { max_objects } | Preset::EvenMix { max_objects } => {
             let count = rng.random_range(1..=max_objects);
+            // Drawn for both, so the two mixes share the rest of the stream.
             let random_share: f64 = rng.random();
-            let bottle_share = match *preset {
-                Preset::EvenMix { .. } => 0.5,
-                _ => random_share,
+            let bottle_share = if matches!(preset, Preset::EvenMix { .. }) {
+                0.5
+            } else {
+                random_share
             };
             (0..count)
                 .map(|_| {
