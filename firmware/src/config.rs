@@ -7,6 +7,10 @@ use ballista_shared::units::{JointLimit, JointLimits, MAX_JOINTS};
 /// knots free their slots, which the session advertises as credit.
 pub const KNOT_CAPACITY: usize = 256;
 
+/// Longest telemetry period a host may configure, µs (one minute, as the
+/// watchdog's bound).
+pub const MAX_TELEMETRY_PERIOD_US: u32 = 60_000_000;
+
 /// Largest number of queued events awaiting the link.
 pub const EVENT_QUEUE: usize = 16;
 

@@ -18,7 +18,9 @@ use heapless::{Deque, Vec};
 use ballista_shared::message::MAX_KNOTS_PER_MESSAGE;
 
 use crate::buffer::{KnotBuffer, StoredKnot};
-use crate::config::{ConfigError, ControllerConfig, EVENT_QUEUE, KNOT_CAPACITY};
+use crate::config::{
+    ConfigError, ControllerConfig, EVENT_QUEUE, KNOT_CAPACITY, MAX_TELEMETRY_PERIOD_US,
+};
 use crate::interpolate::sample_segment;
 use crate::release::{ArmedRelease, Decision, Q16};
 use crate::scaling::{to_q16, SpeedScale, ONE_Q16};
@@ -152,6 +154,8 @@ pub struct Executor {
     /// Keep the speed scale for the next tick: a release announced for it
     /// was timed with the current scale.
     hold_scale: bool,
+    /// Controller time of the last tick, µs.
+    last_tick_us: Option<u64>,
     events: Deque<Event, EVENT_QUEUE>,
     telemetry: Option<Telemetry>,
     telemetry_every: u32,
@@ -195,6 +199,7 @@ impl Executor {
             gripper: GripperState::Closed,
             open_at_us: None,
             hold_scale: false,
+            last_tick_us: None,
             events: Deque::new(),
             telemetry: None,
             telemetry_every,
@@ -356,6 +361,12 @@ impl Executor {
         let period = self.config.servo_period_us;
         if config.telemetry_period_us != 0 && config.telemetry_period_us < period {
             return Err(invalid(config.telemetry_period_us as f32, period as f32));
+        }
+        if config.telemetry_period_us > MAX_TELEMETRY_PERIOD_US {
+            return Err(invalid(
+                config.telemetry_period_us as f32,
+                MAX_TELEMETRY_PERIOD_US as f32,
+            ));
         }
         if config.watchdog_ms == 0 || config.watchdog_ms > 60_000 {
             return Err(invalid(config.watchdog_ms as f32, 60_000.0));
@@ -752,6 +763,9 @@ impl Executor {
     /// measurement; returns the command.
     pub fn tick(&mut self, now_us: u64, measured: &Measured) -> Setpoint {
         self.stats.ticks = self.stats.ticks.wrapping_add(1);
+        let clock_went_back = self.last_tick_us.is_some_and(|last| now_us < last);
+        let went_back_us = self.last_tick_us.unwrap_or(now_us).saturating_sub(now_us);
+        self.last_tick_us = Some(now_us);
         let measurement_ok = self.take_measurement(measured);
         if (!self.hold_valid || self.hold_next_measurement) && measurement_ok {
             self.cmd = JointState::at_rest(self.meas_q);
@@ -762,6 +776,19 @@ impl Executor {
             let _ = at;
             self.gripper = GripperState::Open;
             self.open_at_us = None;
+        }
+        if clock_went_back {
+            // Every time the executor holds (trajectory start, stop start,
+            // release instant) is on the old time base: stop from the
+            // current command on the new one.
+            self.open_at_us = None;
+            self.fault(
+                now_us,
+                FaultKind::ClockWentBack,
+                0,
+                went_back_us as f32,
+                0.0,
+            );
         }
         let moving = matches!(self.phase, Phase::Running)
             || (self.phase == Phase::Stopping && self.stop == Stop::Path);
@@ -968,6 +995,8 @@ impl Executor {
             self.drop_track(Which::Pending, now_us);
             return;
         }
+        // The replaced trajectory's undecided release never fires: say so.
+        self.expire_release();
         self.buffer.drop_front(active.in_buffer);
         let rest_q16 = self.clock.path_q16 - at_q16;
         let scale_q16 = u64::from(self.scale.current_q16).max(1);
@@ -1307,7 +1336,9 @@ fn telemetry_ticks(telemetry_period_us: u32, servo_period_us: u32) -> u32 {
     if telemetry_period_us == 0 || servo_period_us == 0 {
         0
     } else {
-        ((telemetry_period_us + servo_period_us / 2) / servo_period_us).max(1)
+        let ticks = (u64::from(telemetry_period_us) + u64::from(servo_period_us / 2))
+            / u64::from(servo_period_us);
+        u32::try_from(ticks).unwrap_or(u32::MAX).max(1)
     }
 }
 

@@ -623,3 +623,30 @@ proptest::proptest! {
         proptest::prop_assert_eq!(exec.free_slots(), 256);
     }
 }
+
+#[test]
+fn a_telemetry_period_beyond_a_minute_is_refused_and_changes_nothing() {
+    let (mut exec, _plant) = idle_executor();
+    let before = exec.config().clone();
+    for period in [u32::MAX, 60_000_001] {
+        let config = ballista_shared::message::Config {
+            telemetry_period_us: period,
+            watchdog_ms: 900,
+            underrun_margin_knots: 3,
+        };
+        let r = exec
+            .handle(0, HostMessage::Configure(config), 500)
+            .unwrap_err();
+        assert_eq!(r.code, ErrorCode::InvalidParameter, "{period}");
+        assert_eq!(r.limit, 60_000_000.0);
+        assert_eq!(exec.config(), &before, "{period}");
+    }
+    // The longest allowed period works: one sample a minute.
+    let config = ballista_shared::message::Config {
+        telemetry_period_us: 60_000_000,
+        watchdog_ms: 900,
+        underrun_margin_knots: 3,
+    };
+    exec.handle(0, HostMessage::Configure(config), 500).unwrap();
+    assert_eq!(exec.config().telemetry_period_us, 60_000_000);
+}

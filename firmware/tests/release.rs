@@ -455,3 +455,50 @@ fn timed_release_stays_exact_while_the_speed_scale_slews() {
         "fired at {fired_at}, path crossed at {reference}"
     );
 }
+
+#[test]
+fn a_replacement_that_cuts_off_an_armed_release_reports_it_gated() {
+    let mut exec = Executor::new(ControllerConfig::ur5e_default());
+    let mut plant = Plant::at(&HOME);
+    step(&mut exec, &mut plant, 0);
+    let knots = sampled(throw(), 1_000_000, 10_000, Interpolation::Quintic);
+    send(&mut exec, header(1, Interpolation::Quintic), &knots, 0).unwrap();
+    exec.handle(
+        0,
+        HostMessage::ReleaseArm {
+            trajectory_id: 1,
+            release: release(800_000, &q_at(0.8), 0.05, 0, ReleaseMode::Timed),
+        },
+        0,
+    )
+    .unwrap();
+    for k in 1..100u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    // The same path from 0.5 s on, without a release, replacing at 0.5 s.
+    let rest = |t: f64| throw()(t + 0.5);
+    let replacement = sampled(rest, 500_000, 10_000, Interpolation::Quintic);
+    let mut h = header(2, Interpolation::Quintic);
+    h.replace_at_us = Some(500_000);
+    send(&mut exec, h, &replacement, 100_000).unwrap();
+    let mut all = Vec::new();
+    let mut opened = false;
+    for k in 100..2000u64 {
+        let sp = step(&mut exec, &mut plant, k * PERIOD_US);
+        opened |= sp.release_at_us.is_some() || sp.gripper == GripperState::Open;
+        all.extend(events(&mut exec));
+    }
+    assert!(!opened, "the cut-off release must not fire");
+    assert!(
+        all.iter().any(|e| matches!(
+            e,
+            Event::ReleaseGated {
+                trajectory_id: 1,
+                ..
+            }
+        )),
+        "{all:?}"
+    );
+    assert!(!all.iter().any(|e| matches!(e, Event::ReleaseFired { .. })));
+    assert_eq!(exec.stats().releases_gated, 1);
+}

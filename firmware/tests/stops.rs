@@ -303,3 +303,76 @@ proptest::proptest! {
         proptest::prop_assert!(trace.last().unwrap().qd_rad_s.iter().all(|&v| v == 0.0));
     }
 }
+
+#[test]
+fn a_clock_that_goes_back_faults_and_the_stop_still_ends() {
+    let (mut exec, mut plant) = start_fast_move(Default::default());
+    for k in 1..700u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    // Start a controlled stop, then set the clock back by 600 ms in the
+    // middle of it (a wrapped tick counter does this, by much more).
+    exec.handle(0, HostMessage::Stop, 700_000).unwrap();
+    let before = events(&mut exec);
+    let mut trace = Vec::new();
+    let mut now = 700_000u64;
+    for _ in 0..50 {
+        now += PERIOD_US;
+        trace.push(step(&mut exec, &mut plant, now));
+    }
+    now -= 600_000;
+    for _ in 0..3000 {
+        trace.push(step(&mut exec, &mut plant, now));
+        now += PERIOD_US;
+    }
+    let e = events(&mut exec);
+    assert!(
+        e.iter().any(|e| matches!(
+            e,
+            Event::Fault {
+                kind: FaultKind::ClockWentBack,
+                value,
+                ..
+            } if *value == 600_000.0
+        )),
+        "{before:?} {e:?}"
+    );
+    assert!(
+        e.iter().any(|e| matches!(e, Event::Stopped { .. })),
+        "{e:?}"
+    );
+    assert_eq!(exec.phase(), Phase::Faulted);
+    assert_within_limits(&trace, "stop across a clock step back");
+    let last = trace.last().unwrap();
+    assert!(last.qd_rad_s.iter().all(|&v| v == 0.0), "{last:?}");
+}
+
+#[test]
+fn a_clock_that_goes_back_during_an_off_path_stop_does_not_freeze_it() {
+    let (mut exec, mut plant) = start_fast_move(Default::default());
+    for k in 1..700u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    // Off the path: a following-error fault is the usual cause; a host
+    // that disappears is another. Here the measurement goes bad once.
+    plant.offset[1] = f32::NAN;
+    step(&mut exec, &mut plant, 700_000);
+    plant.offset[1] = 0.0;
+    assert_eq!(exec.phase(), Phase::Stopping);
+    let mut trace = Vec::new();
+    let mut now = 700_000u64 - 400_000;
+    for _ in 0..3000 {
+        now += PERIOD_US;
+        trace.push(step(&mut exec, &mut plant, now));
+    }
+    assert_eq!(exec.phase(), Phase::Faulted);
+    assert!(events(&mut exec).iter().any(|e| matches!(
+        e,
+        Event::Fault {
+            kind: FaultKind::ClockWentBack,
+            ..
+        }
+    )));
+    assert_within_limits(&trace, "off-path stop across a clock step back");
+    assert!(trace.last().unwrap().qd_rad_s.iter().all(|&v| v == 0.0));
+}

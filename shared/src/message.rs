@@ -219,6 +219,9 @@ pub enum FaultKind {
     Limit,
     /// A measured value was not finite.
     InvalidMeasurement,
+    /// The controller clock went backwards (`value`: by how much, µs): the
+    /// executor stops from its current command on the new time base.
+    ClockWentBack,
 }
 
 /// Something that happened on the controller, reported once.

@@ -123,8 +123,21 @@ impl ControllerSession {
 
     /// Checks the watchdog; call every tick.
     pub fn poll(&mut self, now_us: u64) -> Option<SessionEvent> {
-        if let State::Open { last_rx_us, .. } = self.state {
-            if now_us.saturating_sub(last_rx_us) > self.watchdog_us {
+        if let State::Open {
+            host_nonce,
+            last_rx_us,
+        } = self.state
+        {
+            if now_us < last_rx_us {
+                // The clock went backwards: count the silence from now, so
+                // the watchdog still fires once the link is quiet.
+                self.state = State::Open {
+                    host_nonce,
+                    last_rx_us: now_us,
+                };
+                return None;
+            }
+            if now_us - last_rx_us > self.watchdog_us {
                 self.close();
                 return Some(SessionEvent::WatchdogExpired);
             }

@@ -135,6 +135,19 @@ fn the_watchdog_closes_a_silent_session() {
 }
 
 #[test]
+fn the_watchdog_still_fires_after_the_clock_goes_back() {
+    let (mut h, mut c) = connected(1);
+    // The last frame arrives late on the old time base ...
+    h.send(HostMessage::Heartbeat, 0).unwrap();
+    host_to_ctrl(&mut h, &mut c, 5_000_000);
+    // ... then the clock restarts near zero and the host falls silent.
+    assert_eq!(c.poll(1_000), None);
+    assert_eq!(c.poll(150_000), None);
+    assert_eq!(c.poll(201_001), Some(SessionEvent::WatchdogExpired));
+    assert!(!c.is_open());
+}
+
+#[test]
 fn heartbeats_keep_the_session_alive() {
     let (mut h, mut c) = connected(1);
     for t in (0..2_000_000u64).step_by(10_000) {

@@ -26,6 +26,7 @@ use core::sync::atomic::{AtomicU32, Ordering};
 
 use ballista_firmware::{Controller, ControllerConfig};
 use ballista_shared::message::Phase;
+use ballista_shared::units::GripperState;
 use ballista_shared::MAX_FRAME_LEN;
 use cortex_m::peripheral::{syst::SystClkSource, NVIC, SYST};
 use cortex_m_rt::{entry, exception};
@@ -131,6 +132,13 @@ fn main() -> ! {
     let mut frame = [0u8; MAX_FRAME_LEN];
     let mut rx = [0u8; 256];
     let mut last_tick = TICKS.load(Ordering::Acquire);
+    // SysTick counts in u32, which wraps after 49.7 days at 1 kHz; the
+    // controller's clock is this 64-bit count of the ticks handled.
+    let mut ticks_handled = u64::from(last_tick);
+    // The one-shot timer opens the gripper at this instant, µs: the
+    // executor still reports it closed for ticks before then, which must
+    // not close it again.
+    let mut release_at_us: Option<u64> = None;
     let mut now_us = 0u64;
     let mut running = TickCost::default();
     let mut idle = TickCost::default();
@@ -149,8 +157,9 @@ fn main() -> ! {
                 overruns += 1;
             }
             last_tick = last_tick.wrapping_add(1);
+            ticks_handled += 1;
             let tick = last_tick;
-            now_us = u64::from(tick) * u64::from(period_us);
+            now_us = ticks_handled * u64::from(period_us);
             // What arrived during the period counts as received by its end.
             let n = link.read_available(&mut rx);
             if n > 0 {
@@ -175,7 +184,8 @@ fn main() -> ! {
             if let Some(at_us) = setpoint.release_at_us {
                 // Counts from this moment to the instant (which lies in the
                 // coming servo period); at least one, so a late one fires now.
-                let now_counts = u64::from(TICKS.load(Ordering::Acquire))
+                let ticks_since = TICKS.load(Ordering::Acquire).wrapping_sub(last_tick);
+                let now_counts = (ticks_handled + u64::from(ticks_since))
                     * u64::from(period_us * COUNTS_PER_US)
                     + u64::from(counts_into_tick());
                 let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
@@ -184,7 +194,15 @@ fn main() -> ! {
                     log,
                     "release armed now_counts={now_counts} due_counts={due} target_us={at_us}"
                 );
+                release_at_us = Some(at_us);
+            } else if setpoint.gripper == GripperState::Open {
+                release_at_us = None;
+                gripper::set(GripperState::Open);
+            } else if release_at_us.is_some_and(|at| now_us <= at) {
+                // Armed for an instant inside this period: the timer owns
+                // the output until the executor reports it open.
             } else {
+                release_at_us = None;
                 gripper::set(setpoint.gripper);
             }
             arm.step(&setpoint, period_us as f32 * 1e-6);

@@ -240,7 +240,8 @@ pub fn event() -> impl Strategy<Value = Event> {
                 FaultKind::FollowingError,
                 FaultKind::GoalTolerance,
                 FaultKind::Limit,
-                FaultKind::InvalidMeasurement
+                FaultKind::InvalidMeasurement,
+                FaultKind::ClockWentBack
             ]),
             any::<u32>(),
             any::<u8>(),
