@@ -685,6 +685,39 @@ fn a_demo_that_cannot_plan_leaves_nothing_behind() {
     ]);
     assert!(!run.status.success());
     assert!(!out.exists(), "{}", String::from_utf8_lossy(&run.stderr));
+    // In a folder of an earlier run, everything it holds is kept.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("stream-log.jsonl"), "{\"earlier\": true}\n").unwrap();
+    let run = ballista(&[
+        "demo",
+        "--virtual",
+        "--target",
+        "40,0,0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    assert_eq!(
+        std::fs::read_to_string(out.join("stream-log.jsonl")).unwrap(),
+        "{\"earlier\": true}\n"
+    );
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
+}
+
+/// `stream --log` naming the trajectory file is refused before anything is
+/// written, and the file is kept.
+#[test]
+fn a_stream_log_that_is_the_trajectory_itself_is_refused() {
+    let dir = temp_dir("stream-log-is-input");
+    let traj = dir.join("t.json");
+    let text = "{\"duration_s\": 0.0, \"knots\": [{\"t_s\": 0.0, \"q\": [0,0,0,0,0,0]}]}";
+    std::fs::write(&traj, text).unwrap();
+    let t = traj.to_str().unwrap();
+    fails_with(
+        &["stream", t, "--tcp", "127.0.0.1:1", "--log", t],
+        "is the trajectory file itself",
+    );
+    assert_eq!(std::fs::read_to_string(&traj).unwrap(), text);
 }
 
 /// A sweep with one bad value in its grid trains nothing and writes no

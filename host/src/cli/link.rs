@@ -153,6 +153,12 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
     if args.lead_ms == 0 || args.lead_ms > MAX_LEAD_MS {
         anyhow::bail!("--lead-ms {} must be 1..={MAX_LEAD_MS}", args.lead_ms);
     }
+    if same_file(&args.log, &args.trajectory) {
+        anyhow::bail!(
+            "--log {} is the trajectory file itself: the log would overwrite it",
+            args.log.display()
+        );
+    }
     let record = TrajectoryRecord::read(&args.trajectory)?;
     let trajectory = record
         .to_stream()
@@ -405,6 +411,14 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Whether two paths name the same existing file.
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
 fn demo(args: DemoArgs) -> anyhow::Result<()> {
     use crate::link::demo::{run_demo, write_outputs, DemoSettings};
     let t = parse_list(&args.target, 3, "--target")?;
@@ -414,11 +428,13 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
         ..DemoSettings::default_with_seed(args.seed)
     };
     let log_path = args.out.join("stream-log.jsonl");
+    // The run logs beside the old log and replaces it only once it worked.
+    let partial_log_path = args.out.join("stream-log.jsonl.partial");
     let existed = args.out.exists();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let log_file = std::fs::File::create(&log_path)
-        .with_context(|| format!("creating {}", log_path.display()))?;
+    let log_file = std::fs::File::create(&partial_log_path)
+        .with_context(|| format!("creating {}", partial_log_path.display()))?;
     let mut log = JsonLinesLog::new(std::io::BufWriter::new(log_file));
     println!(
         "planning a throw to ({:.2}, {:.2}, {:.2}) m; simulated controller on {}",
@@ -434,9 +450,10 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
     let run = match run_demo(&settings, &mut log) {
         Ok(run) => run,
         Err(e) => {
-            // Nothing ran: leave no log, and no folder this run created.
+            // Leave the folder as it was: no new log, the old one kept,
+            // and no folder this run created.
             drop(log);
-            let _ = std::fs::remove_file(&log_path);
+            let _ = std::fs::remove_file(&partial_log_path);
             if !existed {
                 let _ = std::fs::remove_dir(&args.out);
             }
@@ -444,6 +461,8 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
         }
     };
     log.finish()?;
+    std::fs::rename(&partial_log_path, &log_path)
+        .with_context(|| format!("renaming {}", partial_log_path.display()))?;
     let files = write_outputs(&args.out, &run)?;
     let r = &run.report;
     let show = |name: &str, o: &crate::link::throw_trial::ThrowOutcome| {

@@ -280,7 +280,12 @@ mod tests {
             stream_over_pty(trajectory(7.0), StreamOptions::default()).await;
         match report.outcome {
             Some(StreamOutcome::Failed(StreamError::Limit(v))) => {
-                assert_eq!((v.knot, v.joint, v.quantity), (2, 0, "position"));
+                // 3.5 rad in 0.25 s is beyond the velocity limit before
+                // knot 2 leaves the position limit.
+                assert_eq!(
+                    (v.knot, v.joint, v.quantity),
+                    (1, 0, "mean velocity since the previous knot")
+                );
             }
             other => panic!("{other:?}"),
         }

@@ -521,9 +521,13 @@ fn release_event(
 }
 
 impl StreamTrajectory {
-    /// Checks every knot against the controller's limits; the first
-    /// violation is returned and nothing is sent.
+    /// Checks every knot against the controller's limits, and every step
+    /// between two knots: its mean velocity, which any interpolation
+    /// reaches somewhere in the step, must be within the velocity limit
+    /// (a corrupt position late in a file is found before anything moves).
+    /// The first violation is returned and nothing is sent.
     pub fn check_limits(&self, limits: &[JointLimit]) -> Result<(), LimitViolation> {
+        let mut previous: Option<&Knot> = None;
         for (i, k) in self.knots.iter().enumerate() {
             let t_s = f64::from(k.t_us) * 1e-6;
             for (j, l) in limits.iter().enumerate().take(self.dof) {
@@ -536,6 +540,21 @@ impl StreamTrajectory {
                     value,
                     limit: f64::from(limit),
                 };
+                if let Some(p) = previous.filter(|p| k.t_us > p.t_us) {
+                    let p_q = f64::from(p.q_rad[j]);
+                    let dt_s = f64::from(k.t_us - p.t_us) * 1e-6;
+                    let mean = (q - p_q) / dt_s;
+                    // Positions are f32 on the wire: allow their rounding.
+                    let rounding = 2.0 * q.abs().max(p_q.abs()) * f64::from(f32::EPSILON) / dt_s;
+                    let v_max = f64::from(l.velocity_max_rad_s);
+                    if mean.abs() > v_max * (1.0 + 1e-6) + rounding {
+                        return Err(violation(
+                            "mean velocity since the previous knot",
+                            mean,
+                            l.velocity_max_rad_s,
+                        ));
+                    }
+                }
                 if q < f64::from(l.position_min_rad) {
                     return Err(violation("position", q, l.position_min_rad));
                 }
@@ -557,6 +576,7 @@ impl StreamTrajectory {
                     }
                 }
             }
+            previous = Some(k);
         }
         Ok(())
     }
@@ -763,7 +783,8 @@ mod tests {
         let limit = JointLimit {
             position_min_rad: -1.0,
             position_max_rad: 0.15,
-            velocity_max_rad_s: 3.0,
+            // The record moves 0.1 rad per 10 ms: 10 rad/s between knots.
+            velocity_max_rad_s: 10.5,
             acceleration_max_rad_s2: 10.0,
             jerk_max_rad_s3: 100.0,
         };
@@ -773,5 +794,39 @@ mod tests {
         let mut wide = limit;
         wide.position_max_rad = 1.0;
         assert!(t.check_limits(&[wide, wide]).is_ok());
+    }
+
+    #[test]
+    fn a_jump_between_knots_is_refused_even_when_every_knot_is_within_limits() {
+        let mut r = record();
+        r.knots.extend([knot(0.03, 0.3), knot(0.04, 0.4)]);
+        r.duration_s = 0.04;
+        // The last knot jumps by 0.5 rad: 60 rad/s on average since knot 3.
+        r.knots[4].q[0] = 0.9;
+        let t = r.to_stream().unwrap();
+        let limit = JointLimit {
+            position_min_rad: -1.0,
+            position_max_rad: 1.0,
+            velocity_max_rad_s: 10.5,
+            acceleration_max_rad_s2: 10.0,
+            jerk_max_rad_s3: 100.0,
+        };
+        let v = t.check_limits(&[limit, limit]).unwrap_err();
+        assert_eq!(
+            (v.knot, v.joint, v.quantity),
+            (4, 0, "mean velocity since the previous knot")
+        );
+        assert!((v.value - 60.0).abs() < 1e-3, "{v}");
+        // A step at exactly the limit (f32 positions) passes.
+        let mut exact = limit;
+        exact.velocity_max_rad_s = 1.05;
+        let slow = TrajectoryRecord {
+            knots: vec![knot(0.0, 0.3), knot(0.01, 0.3 + 0.0105)],
+            duration_s: 0.01,
+            release: None,
+        }
+        .to_stream()
+        .unwrap();
+        assert!(slow.check_limits(&[exact, exact]).is_ok());
     }
 }
