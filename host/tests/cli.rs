@@ -675,28 +675,24 @@ fn learning_commands_refuse_an_output_folder_that_holds_files() {
 fn a_demo_that_cannot_plan_leaves_nothing_behind() {
     let dir = temp_dir("demo-unplannable");
     let out = dir.join("demo-out");
-    let run = ballista(&[
-        "demo",
-        "--virtual",
-        "--target",
-        "40,0,0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(!run.status.success());
+    let unplannable = || {
+        let run = ballista(&[
+            "demo",
+            "--virtual",
+            "--target",
+            "40,0,0",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!run.status.success());
+        run
+    };
+    let run = unplannable();
     assert!(!out.exists(), "{}", String::from_utf8_lossy(&run.stderr));
     // In a folder of an earlier run, everything it holds is kept.
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("stream-log.jsonl"), "{\"earlier\": true}\n").unwrap();
-    let run = ballista(&[
-        "demo",
-        "--virtual",
-        "--target",
-        "40,0,0",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(!run.status.success());
+    unplannable();
     assert_eq!(
         std::fs::read_to_string(out.join("stream-log.jsonl")).unwrap(),
         "{\"earlier\": true}\n"
