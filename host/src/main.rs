@@ -23,6 +23,31 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // Standard output that cannot be written (a full disk, a reader that
+    // went away) makes `println!` panic. That is an I/O error of the run,
+    // not a bug: it is reported as one, without a backtrace.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if stdout_failure(info.payload()).is_none() {
+            default_hook(info);
+        }
+    }));
+    match std::panic::catch_unwind(run) {
+        Ok(code) => code,
+        Err(payload) => match stdout_failure(payload.as_ref()) {
+            // The reader has what it wanted (`ballista plan … | head`):
+            // end as a Unix tool killed by SIGPIPE would.
+            Some(m) if m.contains("Broken pipe") => std::process::ExitCode::from(141),
+            Some(m) => {
+                eprintln!("error: {m}");
+                std::process::ExitCode::FAILURE
+            }
+            None => std::panic::resume_unwind(payload),
+        },
+    }
+}
+
+fn run() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Motion(c) => c.run(),
@@ -37,6 +62,17 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The message of the standard library's panic on a failed write to
+/// standard output, if `payload` is one.
+fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
+    let text = payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied())?;
+    text.starts_with("failed printing to stdout")
+        .then_some(text)
 }
 
 /// The error and its causes, `outer: inner: …`, leaving out a cause whose

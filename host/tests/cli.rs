@@ -492,7 +492,7 @@ fn parallel_grasps_from_boxes_are_checked_against_the_bin_walls() {
     .unwrap();
     let depth = scene.join("depth/000000.png");
     let camera = scene.join("camera/000000.json");
-    let grasp = |camera: &std::path::Path| {
+    let grasps = |camera: &std::path::Path, dets: &std::path::Path, max: &str| {
         ok_json(&[
             "grasp",
             "--depth",
@@ -503,11 +503,29 @@ fn parallel_grasps_from_boxes_are_checked_against_the_bin_walls() {
             dets.to_str().unwrap(),
             "--gripper",
             "parallel",
-        ])["grasps"][0]
+            "--max",
+            max,
+        ])["grasps"]
             .clone()
     };
+    let grasp = |camera: &std::path::Path| grasps(camera, &dets, "3")[0].clone();
     let free = grasp(&camera);
     assert_eq!(free["valid"], true, "{free}");
+    // A box over the whole 640 × 400 image first in the file (too wide to
+    // grasp) does not push the valid grasp out of `--max 1`.
+    let both = dir.join("both.json");
+    std::fs::write(
+        &both,
+        serde_json::json!({"detections": [
+            {"class": class, "bbox_px": [0, 0, 640, 400], "score": 0.2},
+            {"class": class, "bbox_px": info["0"][best]["bbox_visib"], "score": 0.9},
+        ]})
+        .to_string(),
+    )
+    .unwrap();
+    let first = grasps(&camera, &both, "1");
+    assert_eq!(first.as_array().unwrap().len(), 1, "{first}");
+    assert_eq!(first[0]["valid"], true, "{first}");
     // The bin shrunk to a 60 × 60 mm well centred under the grasp.
     let mut cam: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&camera).unwrap()).unwrap();
@@ -700,6 +718,57 @@ fn a_demo_that_cannot_plan_leaves_nothing_behind() {
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1);
 }
 
+/// The demo's camera step: the report holds the grasp the camera found,
+/// close to the ground truth, and the depth image is written; without the
+/// camera neither is there.
+#[test]
+fn the_demo_sees_picks_and_throws_and_reports_the_grasp() {
+    let dir = temp_dir("demo-camera");
+    for (flags, with_camera) in [(vec![], true), (vec!["--no-camera"], false)] {
+        let out = dir.join(if with_camera { "camera" } else { "none" });
+        let mut args = vec!["demo", "--virtual", "--out", out.to_str().unwrap()];
+        args.extend(flags);
+        let run = ballista(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(out.join("camera_depth.png").exists(), with_camera);
+        assert!(
+            report["landing_error_m"].as_f64().unwrap() < 0.01,
+            "{report}"
+        );
+        if !with_camera {
+            assert!(report.get("pick").is_none());
+            continue;
+        }
+        let pick = &report["pick"];
+        assert_eq!(pick["bottles_in_bin"], 6);
+        assert!(
+            pick["grasp_position_error_mm"].as_f64().unwrap() < 2.0,
+            "{pick}"
+        );
+        assert!(
+            pick["grasp_rotation_error_deg"].as_f64().unwrap() < 0.5,
+            "{pick}"
+        );
+        // The release comes after the pick on the trajectory's clock.
+        let pick_us = pick["duration_s"].as_f64().unwrap() * 1e6;
+        assert!(report["planned_release_path_time_us"].as_f64().unwrap() > pick_us);
+        // A 16-bit depth image the vision tools read back: the tote's floor
+        // lies 1.0 m below the camera.
+        let depth =
+            ballista_vision::depth::DepthImage::read_png(&out.join("camera_depth.png"), 0.1)
+                .unwrap();
+        let far_m = depth.data_m.iter().cloned().fold(0.0f32, f32::max);
+        assert!((far_m - 1.0).abs() < 0.01, "{far_m}");
+    }
+}
+
 /// `stream --log` naming the trajectory file is refused before anything is
 /// written, and the file is kept.
 #[test]
@@ -795,4 +864,42 @@ fn learning_runs_that_cannot_finish_leave_nothing_behind() {
     ]);
     assert!(!run.status.success());
     assert!(!dir.join("lone.csv").exists());
+}
+
+/// Standard output that cannot be written is an I/O error of the run (a
+/// message, exit 1), not a panic; a reader that stops early ends the run
+/// as SIGPIPE would (141).
+#[test]
+fn a_full_or_closed_standard_output_is_an_error_not_a_panic() {
+    let dir = temp_dir("stdout");
+    let path = dir.join("p.json");
+    std::fs::write(&path, r#"{"waypoints":[[0,0,0,0,0,0],[1,1,1,1,1,1]]}"#).unwrap();
+    let args = ["plan", path.to_str().unwrap(), "--robot", "ur5e"];
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ballista"))
+        .args(args)
+        .stdout(full)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with("error: failed printing to stdout: No space left on device"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ballista"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{err}");
+    assert!(err.is_empty(), "{err}");
 }

@@ -281,10 +281,8 @@ impl VisionCommand {
                     let boxes = d.detections.iter().filter(|det| {
                         filter.is_none_or(|f| det.class.unwrap_or(ObjectClass::Bottle) == f)
                     });
+                    let mut found: Vec<(crate::grasp::Grasp, f64)> = Vec::new();
                     for det in boxes {
-                        if out.len() == max {
-                            break;
-                        }
                         let class = det.class.unwrap_or(ObjectClass::Bottle);
                         if let Some(r) =
                             rect_grasp(&image, &k, det.bbox_px, class == ObjectClass::Bottle)
@@ -314,10 +312,23 @@ impl VisionCommand {
                                 opening_width_m: Some(r.opening_width_m),
                                 pixel: r.centre_px,
                             };
-                            let mut j = GraspJson::new(&g, base_T_camera.as_ref());
-                            j.yaw_rad = Some(r.yaw_rad);
-                            out.push(j);
+                            found.push((g, r.yaw_rad));
                         }
+                    }
+                    // As the depth pipeline: valid grasps only unless none
+                    // is, highest in the pile first, whatever the boxes'
+                    // order in the file.
+                    if found.iter().any(|(g, _)| g.valid) {
+                        found.retain(|(g, _)| g.valid);
+                    }
+                    let height = |g: &crate::grasp::Grasp| {
+                        g.camera_T_grasp.translation.vector.dot(&up_camera)
+                    };
+                    found.sort_by(|a, b| height(&b.0).total_cmp(&height(&a.0)));
+                    for (g, yaw_rad) in found.into_iter().take(max) {
+                        let mut j = GraspJson::new(&g, base_T_camera.as_ref());
+                        j.yaw_rad = Some(yaw_rad);
+                        out.push(j);
                     }
                 } else {
                     let walls = info.bin.as_ref().map(BinWalls::new).transpose()?;

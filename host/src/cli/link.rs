@@ -70,6 +70,9 @@ pub struct DemoArgs {
     /// Run in virtual time over an in-memory link instead of a PTY.
     #[arg(long = "virtual")]
     pub virtual_time: bool,
+    /// Skip the camera and pick: throw from the home pose with the bottle held.
+    #[arg(long)]
+    pub no_camera: bool,
 }
 
 /// Where the controller is.
@@ -422,10 +425,15 @@ fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
 fn demo(args: DemoArgs) -> anyhow::Result<()> {
     use crate::link::demo::{run_demo, write_outputs, DemoSettings};
     let t = parse_list(&args.target, 3, "--target")?;
+    let base = if args.no_camera {
+        DemoSettings::default_with_seed(args.seed)
+    } else {
+        DemoSettings::with_camera(args.seed)
+    };
     let settings = DemoSettings {
         target_m: [t[0], t[1], t[2]],
         over_pty: !args.virtual_time,
-        ..DemoSettings::default_with_seed(args.seed)
+        ..base
     };
     let log_path = args.out.join("stream-log.jsonl");
     // The run logs beside the old log and replaces it only once it worked.
@@ -436,8 +444,21 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
     let log_file = std::fs::File::create(&partial_log_path)
         .with_context(|| format!("creating {}", partial_log_path.display()))?;
     let mut log = JsonLinesLog::new(std::io::BufWriter::new(log_file));
+    if let Some(cell) = &settings.pick {
+        let b = cell.base_T_bin.translation.vector;
+        println!(
+            "camera: {} bottles dropped into the bin at ({:.2}, {:.2}, {:.2}) m, \
+             a simulated Zivid-class depth camera {:.2} m above it",
+            cell.bottles, b.x, b.y, b.z, cell.camera_height_m
+        );
+    }
     println!(
-        "planning a throw to ({:.2}, {:.2}, {:.2}) m; simulated controller on {}",
+        "planning {}a throw to ({:.2}, {:.2}, {:.2}) m; simulated controller on {}",
+        if settings.pick.is_some() {
+            "the pick and "
+        } else {
+            ""
+        },
         t[0],
         t[1],
         t[2],
@@ -465,6 +486,23 @@ fn demo(args: DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("renaming {}", partial_log_path.display()))?;
     let files = write_outputs(&args.out, &run)?;
     let r = &run.report;
+    if let Some(p) = &r.pick {
+        let g = p.base_T_grasp_translation_m;
+        println!(
+            "grasp    bottle at ({:.4}, {:.4}, {:.4}) m in the base frame, approach {:.1}° from vertical; \
+             {:.2} mm and {:.2}° from the reference grasp on that bottle (ground truth)",
+            g[0],
+            g[1],
+            g[2],
+            p.approach_tilt_deg,
+            p.grasp_position_error_mm,
+            p.grasp_rotation_error_deg
+        );
+        println!(
+            "pick     start → pre-grasp → grasp → lift in {:.3} s; the throw starts at the lift",
+            p.duration_s
+        );
+    }
     let show = |name: &str, o: &crate::link::throw_trial::ThrowOutcome| {
         println!("{name}:");
         println!(

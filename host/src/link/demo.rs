@@ -1,8 +1,11 @@
-//! `ballista demo`: plan a throw with the planner, stream it to the
-//! simulated controller, execute, release, fly, land — once with Ballista's
-//! controller-timed release and once with the seed's scheme (host decides
-//! from 125 Hz feedback within 0.05 rad, gripper command sent back over the
-//! link) on the same trajectory and plant — and report both.
+//! `ballista demo`: see a bin of bottles with the simulated depth camera,
+//! estimate a grasp, plan the pick and a throw from where it ends, stream
+//! both as one trajectory to the simulated controller, execute, release,
+//! fly, land — once with Ballista's controller-timed release and once with
+//! the seed's scheme (host decides from 125 Hz feedback within 0.05 rad,
+//! gripper command sent back over the link) on the same trajectory and
+//! plant — and report both. Without the camera step ([`DemoSettings::pick`]
+//! `None`) the throw starts at [`DemoSettings::start_q_rad`].
 
 use std::path::Path;
 
@@ -13,6 +16,7 @@ use serde::Serialize;
 use thiserror::Error;
 
 use super::client::StreamObserver;
+use super::pick::{chain, plan_pick, PickCell, PickError, PickPlan, PickReport};
 use super::sim::HostModel;
 use super::streamer::{ReleaseStrategy, StreamOptions};
 use super::throw_trial::{wire_limits, RobotTcp, ThrowError, ThrowOutcome, ThrowRun, ThrowTrial};
@@ -36,6 +40,9 @@ pub struct DemoSettings {
     pub over_pty: bool,
     /// The simulated cell.
     pub cell: CellConfig,
+    /// The camera and pick before the throw; `None` throws from
+    /// `start_q_rad` with the bottle already held.
+    pub pick: Option<PickCell>,
 }
 
 impl DemoSettings {
@@ -49,6 +56,16 @@ impl DemoSettings {
             start_q_rad: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
             over_pty: true,
             cell: CellConfig::ur5e(seed),
+            pick: None,
+        }
+    }
+
+    /// The README's demo with its camera step: the bottle is first found in
+    /// [`PickCell::demo`]'s bin and picked; the throw starts at the lift.
+    pub fn with_camera(seed: u64) -> Self {
+        Self {
+            pick: Some(PickCell::demo()),
+            ..Self::default_with_seed(seed)
         }
     }
 }
@@ -56,6 +73,9 @@ impl DemoSettings {
 /// Why the demo failed.
 #[derive(Debug, Error)]
 pub enum DemoError {
+    /// The camera step or the pick failed.
+    #[error("camera and pick: {0}")]
+    Pick(#[from] PickError),
     /// The planner found no throw.
     #[error("throw planning: {0}")]
     Plan(#[from] crate::throw::ThrowError),
@@ -79,6 +99,9 @@ pub struct DemoReport {
     pub seed: u64,
     /// How the trajectory reached the controller (`pty` or `virtual`).
     pub link: &'static str,
+    /// The camera step and the pick, when the demo had one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pick: Option<PickReport>,
     /// Planner's own landing prediction for its release state, m.
     pub planner_predicted_landing_m: [f64; 3],
     /// Ballista's scheme: controller-timed release, gripper latency as lead.
@@ -107,10 +130,42 @@ pub fn demo_robot(cell: &CellConfig) -> Robot {
     robot
 }
 
-/// Plans the demo throw with the planner, with the simulator's drag and the
-/// gripper's mean latency as the release lead.
+/// Plans the demo throw from `settings.start_q_rad` with the planner, with
+/// the simulator's drag and the gripper's mean latency as the release lead.
 pub fn plan_demo_throw(settings: &DemoSettings) -> Result<(Robot, ThrowPlan), DemoError> {
     let robot = demo_robot(&settings.cell);
+    let plan = plan_throw_from(settings, &robot, &settings.start_q_rad)?;
+    Ok((robot, plan))
+}
+
+/// Plans the whole demo: with a camera step, the pick from
+/// `settings.start_q_rad` and the throw from its lift, chained into one
+/// trajectory (the plan's times and release are on its clock); without,
+/// [`plan_demo_throw`].
+pub fn plan_demo(
+    settings: &DemoSettings,
+) -> Result<(Robot, ThrowPlan, Option<PickPlan>), DemoError> {
+    let Some(cell) = &settings.pick else {
+        let (robot, plan) = plan_demo_throw(settings)?;
+        return Ok((robot, plan, None));
+    };
+    let robot = demo_robot(&settings.cell);
+    let rate_hz = ThrowSettings::default().knot_rate_hz;
+    let pick = plan_pick(&robot, cell, &settings.start_q_rad, rate_hz, settings.seed)?;
+    let mut plan = plan_throw_from(settings, &robot, &pick.q_lift_rad)?;
+    let offset_s = pick.trajectory.duration_s;
+    plan.trajectory = chain(&pick.trajectory, &plan.trajectory);
+    for t in &mut plan.phases_s {
+        *t += offset_s;
+    }
+    Ok((robot, plan, Some(pick)))
+}
+
+fn plan_throw_from(
+    settings: &DemoSettings,
+    robot: &Robot,
+    start_q_rad: &[f64],
+) -> Result<ThrowPlan, DemoError> {
     let throw = ThrowSettings {
         flight: Flight {
             g_m_s2: ballista_hil::object::GRAVITY_M_S2,
@@ -121,13 +176,12 @@ pub fn plan_demo_throw(settings: &DemoSettings) -> Result<(Robot, ThrowPlan), De
         ..ThrowSettings::default()
     };
     let t = settings.target_m;
-    let plan = plan_throw(
-        &robot,
-        &settings.start_q_rad,
+    Ok(plan_throw(
+        robot,
+        start_q_rad,
         &Point3::new(t[0], t[1], t[2]),
         &throw,
-    )?;
-    Ok((robot, plan))
+    )?)
 }
 
 /// The two trials (ours, baseline) for a plan.
@@ -186,6 +240,8 @@ pub struct DemoRun {
     pub robot: Robot,
     /// The plan.
     pub plan: ThrowPlan,
+    /// The camera step and the pick, when the demo had one.
+    pub pick: Option<PickPlan>,
     /// Ballista's run.
     pub ours: ThrowRun,
     /// The seed's scheme.
@@ -199,7 +255,7 @@ pub fn run_demo(
     settings: &DemoSettings,
     observer: &mut dyn StreamObserver,
 ) -> Result<DemoRun, DemoError> {
-    let (robot, plan) = plan_demo_throw(settings)?;
+    let (robot, plan, pick) = plan_demo(settings)?;
     let [ours_trial, baseline_trial] = trials(settings, &robot, &plan)?;
     let mut go = |trial: &ThrowTrial, scheme| {
         if settings.over_pty {
@@ -214,6 +270,7 @@ pub fn run_demo(
     let report = DemoReport {
         seed: settings.seed,
         link: if settings.over_pty { "pty" } else { "virtual" },
+        pick: pick.as_ref().map(|p| p.report.clone()),
         planner_predicted_landing_m: plan.predicted_landing_m,
         ours: ours.outcome.clone(),
         baseline: baseline.outcome.clone(),
@@ -223,6 +280,7 @@ pub fn run_demo(
     Ok(DemoRun {
         robot,
         plan,
+        pick,
         ours,
         baseline,
         report,
@@ -239,6 +297,12 @@ pub fn write_outputs(dir: &Path, run: &DemoRun) -> anyhow::Result<Vec<std::path:
     let traj = dir.join("trajectory.json");
     std::fs::write(&traj, serde_json::to_string_pretty(&run.plan.trajectory)?)?;
     files.push(traj);
+    if let Some(pick) = &run.pick {
+        // The camera's depth image in 0.1 mm units, as the BOP scenes.
+        let depth = dir.join("camera_depth.png");
+        pick.sighting.view.depth.write_png(&depth, 0.1)?;
+        files.push(depth);
+    }
     let tcp = RobotTcp(run.robot.clone());
     let q = dir.join("joint_positions.svg");
     super::plots::joints(&q, &run.plan.trajectory, &run.ours, false)?;

@@ -14,6 +14,7 @@
 
 pub mod client;
 pub mod demo;
+pub mod pick;
 pub mod plots;
 pub mod progress;
 pub mod sim;
