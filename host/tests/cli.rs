@@ -903,3 +903,64 @@ fn a_full_or_closed_standard_output_is_an_error_not_a_panic() {
     assert_eq!(out.status.code(), Some(141), "{err}");
     assert!(err.is_empty(), "{err}");
 }
+
+/// The path parameter's scale in PATH.json does not change the plan: `s`
+/// spanning 1e10 or 1e-10 gives the time-optimal motion of the default
+/// chord-length parameter (a ṡ ceiling used to stretch the first to hours).
+#[test]
+fn a_path_parameter_of_any_scale_plans_the_same_motion() {
+    let dir = temp_dir("plan-s-scale");
+    let plan = |s: &str| {
+        let path = dir.join("p.json");
+        std::fs::write(
+            &path,
+            format!(r#"{{"waypoints":[[0,0,0,0,0,0],[0.5,0.5,0.5,0.5,0.5,0.5],[1,0,1,0,1,0]]{s}}}"#),
+        )
+        .unwrap();
+        ok_json(&["plan", path.to_str().unwrap(), "--robot", "ur5e"])["duration_s"]
+            .as_f64()
+            .unwrap()
+    };
+    let reference = plan("");
+    assert!(reference > 0.1 && reference < 10.0, "{reference}");
+    for s in [
+        r#","s":[0,1e10,2e10]"#,
+        r#","s":[0,1e-10,2e-10]"#,
+        r#","s":[5,6,7]"#,
+    ] {
+        let d = plan(s);
+        // Equal chords: the same gridpoints as the default parameter.
+        assert!(
+            (d - reference).abs() < 1e-9 * reference,
+            "{s}: {d} vs {reference}"
+        );
+    }
+}
+
+/// A plan longer than the wire protocol's µs clock (4294.97 s) is refused
+/// before anything is written.
+#[test]
+fn a_plan_longer_than_the_wire_clock_is_refused() {
+    let dir = temp_dir("plan-too-long");
+    let path = dir.join("p.json");
+    std::fs::write(
+        &path,
+        r#"{"waypoints":[[0,-1.57,1.57,-1.57,-1.57,0],[0.5,-1.2,1,-1.2,-1.57,0.4]]}"#,
+    )
+    .unwrap();
+    let out = dir.join("t.json");
+    fails_with(
+        &[
+            "plan",
+            path.to_str().unwrap(),
+            "--robot",
+            "ur5e",
+            "--tcp-speed-m-s",
+            "1e-5",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        "beyond the 4294.97 s the wire protocol's µs clock carries",
+    );
+    assert!(!out.exists());
+}

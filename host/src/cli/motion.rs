@@ -527,7 +527,15 @@ impl MotionCommand {
                     .acc_limits_rad_s2
                     .or_else(|| robot.as_ref().map(|r| r.limits.acc_rad_s2.clone()))
                     .context("acc_limits_rad_s2 missing: give it in PATH.json or pass --robot")?;
-                let spline = JointSpline::new(&file.waypoints, file.s.as_deref(), file.spline)
+                // The path parameter's scale is the file's choice and does
+                // not change the geometric path or its time-optimal timing;
+                // the solver's thresholds (a path standing still, a ṡ
+                // ceiling) are set for s of the order of the joint-space
+                // length, so `s` is rescaled to that (and the path
+                // velocities at start and end with it).
+                let (s_param, s_scale) = normalized_s(&file.waypoints, file.s.as_deref());
+                let (sd_start, sd_end) = (sd_start * s_scale, sd_end * s_scale);
+                let spline = JointSpline::new(&file.waypoints, s_param.as_deref(), file.spline)
                     .with_context(|| format!("{}", path.display()))?;
                 let tcp_speed = match tcp_speed_m_s {
                     None => None,
@@ -558,6 +566,23 @@ impl MotionCommand {
                     sd_start,
                     sd_end,
                 };
+                // A plan the wire cannot carry is refused before its dense
+                // check (a 1 kHz resampling of hours).
+                let raw_s = problem
+                    .solve()
+                    .with_context(|| format!("planning {}", path.display()))?
+                    .parametrization
+                    .duration_s();
+                let too_long = |d: f64| {
+                    anyhow::anyhow!(
+                        "{}: the plan lasts {d:.2} s, beyond the {MAX_TRAJECTORY_S:.2} s the \
+                         wire protocol's µs clock carries",
+                        path.display()
+                    )
+                };
+                if raw_s > MAX_TRAJECTORY_S {
+                    return Err(too_long(raw_s));
+                }
                 // The raw optimum may overshoot between gridpoints; tighten
                 // until the dense 1 kHz check passes (within 1e-6).
                 let verified = solve_within_limits(&problem, &limits, 1000.0, 1e-6)
@@ -571,6 +596,9 @@ impl MotionCommand {
                         .with_context(|| format!("planning {}", path.display()))?,
                     None => solution.parametrization.clone(),
                 };
+                if motion.duration_s() > MAX_TRAJECTORY_S {
+                    return Err(too_long(motion.duration_s()));
+                }
                 let limit_usage = verify_limits(&motion, &limits, 1000.0, 1e-6)
                     .context("dense 1 kHz limit check")?;
                 let out = PlanOutput {
@@ -597,6 +625,41 @@ const MAX_KNOT_RATE_HZ: f64 = 10_000.0;
 const MAX_GRIDPOINTS: usize = 100_000;
 /// Longest trajectory the wire protocol carries, s (u32 µs).
 const MAX_TRAJECTORY_S: f64 = u32::MAX as f64 * 1e-6;
+
+/// `s` moved to start at 0 and scaled so it spans the waypoints'
+/// joint-space chord length (1 when they all coincide), with the scale
+/// factor; `None` and 1 when the file gives no `s`. An `s` that is not
+/// finite and increasing end to end is left as it is, for the spline's
+/// own error.
+fn normalized_s(waypoints: &[Vec<f64>], s: Option<&[f64]>) -> (Option<Vec<f64>>, f64) {
+    let Some(s) = s else {
+        return (None, 1.0);
+    };
+    let (Some(&first), Some(&last)) = (s.first(), s.last()) else {
+        return (Some(s.to_vec()), 1.0);
+    };
+    let span = last - first;
+    if !(span.is_finite() && span > 0.0) {
+        return (Some(s.to_vec()), 1.0);
+    }
+    let chord: f64 = waypoints
+        .windows(2)
+        .map(|w| {
+            w[0].iter()
+                .zip(&w[1])
+                .map(|(a, b)| (b - a) * (b - a))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .sum();
+    let target = if chord.is_finite() && chord > 0.0 {
+        chord
+    } else {
+        1.0
+    };
+    let scale = target / span;
+    (Some(s.iter().map(|x| (x - first) * scale).collect()), scale)
+}
 
 fn check_rate(rate_hz: f64) -> Result<()> {
     if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= MAX_KNOT_RATE_HZ) {
