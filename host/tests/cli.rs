@@ -914,7 +914,9 @@ fn a_path_parameter_of_any_scale_plans_the_same_motion() {
         let path = dir.join("p.json");
         std::fs::write(
             &path,
-            format!(r#"{{"waypoints":[[0,0,0,0,0,0],[0.5,0.5,0.5,0.5,0.5,0.5],[1,0,1,0,1,0]]{s}}}"#),
+            format!(
+                r#"{{"waypoints":[[0,0,0,0,0,0],[0.5,0.5,0.5,0.5,0.5,0.5],[1,0,1,0,1,0]]{s}}}"#
+            ),
         )
         .unwrap();
         ok_json(&["plan", path.to_str().unwrap(), "--robot", "ur5e"])["duration_s"]
@@ -963,4 +965,24 @@ fn a_plan_longer_than_the_wire_clock_is_refused() {
         "beyond the 4294.97 s the wire protocol's µs clock carries",
     );
     assert!(!out.exists());
+}
+
+/// `stream --rtde` checks the knots' own values as the serial controller
+/// does, before it connects: a knot velocity beyond the joint speed limit
+/// is refused, naming knot, joint and limit.
+#[test]
+fn stream_rtde_refuses_a_knot_beyond_the_joint_speed_limit() {
+    let dir = temp_dir("rtde-knot-velocity");
+    let traj = dir.join("t.json");
+    let knot = |t: f64, qd0: f64| serde_json::json!({"t_s": t, "q": [0, 0, 0, 0, 0, 0], "qd": [qd0, 0, 0, 0, 0, 0]});
+    std::fs::write(
+        &traj,
+        serde_json::json!({"duration_s": 0.2, "knots": [knot(0.0, 0.0), knot(0.1, 50.0), knot(0.2, 0.0)]})
+            .to_string(),
+    )
+    .unwrap();
+    fails_with(
+        &["stream", traj.to_str().unwrap(), "--rtde", "127.0.0.1:1"],
+        "refused before anything was sent: knot 1 (t = 0.1000 s), joint 0: velocity 50.0000 outside limit 3.1416",
+    );
 }

@@ -219,6 +219,25 @@ fn unreachable_and_malformed_input_get_typed_errors() {
     assert_eq!(robot.ik_all(&nan), Err(KinematicsError::PoseNotFinite));
 }
 
+/// The numeric IK of a chain without a closed form returns, of the ±2π
+/// variants of its solution, the one nearest to the seed: no joint ends a
+/// turn or more away from it.
+#[test]
+fn numeric_ik_nearest_takes_the_wrap_nearest_to_the_seed() {
+    let urdf = load_urdf_str(&common::ur5e_urdf(), "base_link", "tool0").unwrap();
+    let target = Isometry3::from_parts(
+        Translation3::new(0.4, 0.2, 0.3),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0)),
+    );
+    let seed = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
+    let q = urdf.ik_nearest(&target, &seed).unwrap();
+    let (e_m, e_rad) = pose_error(&urdf.fk_tcp(&q).unwrap(), &target);
+    assert!(e_m < 1e-9 && e_rad < 1e-9);
+    for j in 0..6 {
+        assert!((q[j] - seed[j]).abs() <= PI + 1e-9, "joint {j}: {q:?}");
+    }
+}
+
 #[test]
 fn urdf_chain_matches_the_dh_preset_and_numeric_ik_converges() {
     let urdf = load_urdf_str(&common::ur5e_urdf(), "base_link", "tool0").unwrap();

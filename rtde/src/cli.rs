@@ -56,14 +56,8 @@ impl ServojArgs {
         self.stream_trajectory(&trajectory, &traj.display().to_string(), rtde)
     }
 
-    /// Streams `trajectory`, read from the file `name`, to the robot at
-    /// `rtde` (`HOST[:PORT]`) and prints the report.
-    pub fn stream_trajectory(
-        &self,
-        trajectory: &Trajectory,
-        name: &str,
-        rtde: &str,
-    ) -> anyhow::Result<Report> {
+    /// The joint speed limits, rad/s, one per joint.
+    pub fn joint_speed_limits(&self) -> anyhow::Result<[f64; 6]> {
         let v = &self.joint_speed_limit_rad_s;
         let joint_speed_limit_rad_s: [f64; 6] = match v.len() {
             1 => [v[0]; 6],
@@ -76,6 +70,18 @@ impl ServojArgs {
         {
             anyhow::bail!("--joint-speed-limit-rad-s {x:?} must be positive");
         }
+        Ok(joint_speed_limit_rad_s)
+    }
+
+    /// Streams `trajectory`, read from the file `name`, to the robot at
+    /// `rtde` (`HOST[:PORT]`) and prints the report.
+    pub fn stream_trajectory(
+        &self,
+        trajectory: &Trajectory,
+        name: &str,
+        rtde: &str,
+    ) -> anyhow::Result<Report> {
+        let joint_speed_limit_rad_s = self.joint_speed_limits()?;
         let options = StreamOptions {
             lookahead_s: self.lookahead_s,
             gain: self.gain,

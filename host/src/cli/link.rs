@@ -11,6 +11,7 @@ use crate::link::progress::ProgressDisplay;
 use crate::link::streamer::{StreamOptions, StreamOutcome, StreamReport, Streamer};
 use crate::link::telemetry_log::JsonLinesLog;
 use crate::link::trajectory_file::TrajectoryRecord;
+use ballista_shared::units::JointLimit;
 
 /// Subcommands contributed to the `ballista` binary.
 #[derive(Subcommand, Debug)]
@@ -144,9 +145,27 @@ fn stream(args: StreamArgs) -> anyhow::Result<()> {
         let path = &args.trajectory;
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        TrajectoryRecord::parse(&text, path)?
+        let checked = TrajectoryRecord::parse(&text, path)?
             .to_stream()
             .with_context(|| format!("{}", path.display()))?;
+        // The knots' own values against the UR's limits, as the serial
+        // controller checks them: ±2π, the joint speed limit (the servoj
+        // stream itself carries positions only).
+        let limits: Vec<JointLimit> = args
+            .servoj
+            .joint_speed_limits()?
+            .iter()
+            .map(|&v| JointLimit {
+                position_min_rad: -std::f32::consts::TAU,
+                position_max_rad: std::f32::consts::TAU,
+                velocity_max_rad_s: v as f32,
+                acceleration_max_rad_s2: f32::INFINITY,
+                jerk_max_rad_s3: f32::INFINITY,
+            })
+            .collect();
+        checked
+            .check_limits(&limits)
+            .with_context(|| format!("{}: refused before anything was sent", path.display()))?;
         let trajectory = ballista_rtde::trajectory::Trajectory::from_json(&text)
             .with_context(|| format!("{}", path.display()))?;
         args.servoj

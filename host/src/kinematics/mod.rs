@@ -128,9 +128,11 @@ impl crate::robot::Robot {
             return Err(KinematicsError::PoseNotFinite);
         }
         let Some(dh) = self.ur_dh else {
+            // The solver may land a revolute joint a turn away from the
+            // seed: take the ±2π variant nearest to it inside the limits.
             return NumericIk::default()
                 .solve(self, base_T_tcp, &seed)
-                .map(|r| r.q_rad);
+                .map(|r| nearest_wrap(&r.q_rad, &seed, &self.limits).unwrap_or(r.q_rad));
         };
         let base_T_flange = base_T_tcp * self.flange_T_tcp.inverse();
         // At the wrist singularity keep joint 6 where the seed has it.
