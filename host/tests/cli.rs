@@ -986,3 +986,30 @@ fn stream_rtde_refuses_a_knot_beyond_the_joint_speed_limit() {
         "refused before anything was sent: knot 1 (t = 0.1000 s), joint 0: velocity 50.0000 outside limit 3.1416",
     );
 }
+
+/// PATH.json may tighten the robot's limits but not widen them.
+#[test]
+fn path_limits_above_the_robots_are_refused() {
+    let dir = temp_dir("path-limits");
+    let path = dir.join("p.json");
+    let write = |vel: f64| {
+        std::fs::write(
+            &path,
+            serde_json::json!({
+                "waypoints": [[0, 0, 0, 0, 0, 0], [1, 1, 1, 1, 1, 1]],
+                "vel_limits_rad_s": [vel, 1, 1, 1, 1, 1],
+            })
+            .to_string(),
+        )
+        .unwrap();
+    };
+    write(100.0);
+    fails_with(
+        &["plan", path.to_str().unwrap(), "--robot", "ur5e"],
+        "vel_limits_rad_s[0] = 100 rad/s is above the robot's limit 3.14159",
+    );
+    write(1.0);
+    let plan = ok_json(&["plan", path.to_str().unwrap(), "--robot", "ur5e"]);
+    // 1 rad on every joint at 1 rad/s takes more than a second.
+    assert!(plan["duration_s"].as_f64().unwrap() > 1.0, "{plan}");
+}

@@ -519,6 +519,37 @@ impl MotionCommand {
                         );
                     }
                 }
+                // The file may tighten the robot's limits, never widen them.
+                if let Some(r) = &robot {
+                    for (name, given, robot_limit, unit) in [
+                        (
+                            "vel_limits_rad_s",
+                            &file.vel_limits_rad_s,
+                            &r.limits.vel_rad_s,
+                            "rad/s",
+                        ),
+                        (
+                            "acc_limits_rad_s2",
+                            &file.acc_limits_rad_s2,
+                            &r.limits.acc_rad_s2,
+                            "rad/s²",
+                        ),
+                    ] {
+                        let Some(given) = given else { continue };
+                        if let Some((j, (g, l))) = given
+                            .iter()
+                            .zip(robot_limit)
+                            .enumerate()
+                            .find(|(_, (g, l))| *g > *l)
+                        {
+                            bail!(
+                                "{}: {name}[{j}] = {g} {unit} is above the robot's limit {l} {unit} \
+                                 (a path may only tighten them)",
+                                path.display()
+                            );
+                        }
+                    }
+                }
                 let vel = file
                     .vel_limits_rad_s
                     .or_else(|| robot.as_ref().map(|r| r.limits.vel_rad_s.clone()))
