@@ -78,6 +78,22 @@ fn fk_rejects_wrong_dof_nan_and_unknown_robots() {
         &["fk", "--robot", "ur7", "--q", "0,0,0,0,0,0"],
         "unknown robot `ur7`",
     );
+    fails_with(
+        &["fk", "--robot", "ur5e", "--q", "0,0,0,1e300,0,0"],
+        "--q: joint 3 at 1e300 rad is outside its limits [-6.283185307179586, 6.283185307179586]",
+    );
+    fails_with(
+        &[
+            "throw",
+            "--robot",
+            "ur5e",
+            "--target",
+            "0.9,0.3,0",
+            "--from",
+            "9,0,0,0,0,0",
+        ],
+        "start configuration: joint 0 at 9.0 rad is outside its limits",
+    );
 }
 
 #[test]

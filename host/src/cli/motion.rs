@@ -328,6 +328,17 @@ impl MotionCommand {
             MotionCommand::Fk { robot, q } => {
                 let robot = robot.load()?;
                 let q = parse_joints(&q, "--q")?;
+                let l = &robot.limits;
+                if let Some(j) =
+                    (0..DOF).find(|&j| !(q[j] >= l.lower_rad[j] && q[j] <= l.upper_rad[j]))
+                {
+                    bail!(
+                        "--q: joint {j} at {:?} rad is outside its limits [{}, {}]",
+                        q[j],
+                        l.lower_rad[j],
+                        l.upper_rad[j]
+                    );
+                }
                 let flange = robot.fk_flange(&q)?;
                 let tcp = robot.fk_tcp(&q)?;
                 let out = serde_json::json!({

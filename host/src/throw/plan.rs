@@ -311,8 +311,14 @@ pub fn plan_throw(
     }
     let start =
         check_joints(start_q_rad, robot.dof()).map_err(|e| ThrowError::Start(e.to_string()))?;
-    if !robot.limits.contains(&start) {
-        return Err(ThrowError::Start("outside the joint limits".into()));
+    let l = &robot.limits;
+    if let Some(j) =
+        (0..robot.dof()).find(|&j| !(start[j] >= l.lower_rad[j] && start[j] <= l.upper_rad[j]))
+    {
+        return Err(ThrowError::Start(format!(
+            "joint {j} at {:?} rad is outside its limits [{}, {}]",
+            start[j], l.lower_rad[j], l.upper_rad[j]
+        )));
     }
     let release = choose_release(robot, target_m, settings)?;
     let limits = &robot.limits;
