@@ -54,6 +54,9 @@ pub enum ErrorCode {
     KnotCountMismatch,
     /// The command is not allowed in the current phase.
     WrongPhase,
+    /// A command arrived as a datagram; only `Heartbeat` and `ClockRequest`
+    /// may (commands must be sequenced).
+    Unsequenced,
 }
 
 /// A refusal with the detail needed to fix the input: which joint, which

@@ -57,6 +57,8 @@ pub enum Received<M> {
         seq: u8,
         /// The message.
         message: M,
+        /// It came as a datagram: not sequenced, not deduplicated.
+        datagram: bool,
     },
     /// A frame of another session; its header was not applied.
     WrongSession {
@@ -287,6 +289,7 @@ where
                 session_id: env.session_id,
                 seq: 0,
                 message,
+                datagram: true,
             }),
             Body::Reliable(message) => {
                 self.ack_pending = true;
@@ -296,6 +299,7 @@ where
                         session_id: env.session_id,
                         seq: env.seq,
                         message,
+                        datagram: false,
                     })
                 } else if seq_before(env.seq, self.expected) {
                     bump(&mut self.stats.duplicates);

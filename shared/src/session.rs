@@ -161,7 +161,27 @@ impl ControllerSession {
                 seq,
                 message,
             }) => self.foreign(session_id, seq, message),
-            Some(Received::Message { seq, message, .. }) => self.own(seq, message, now_us),
+            Some(Received::Message {
+                seq,
+                message,
+                datagram,
+                ..
+            }) => {
+                let may_be_datagram = matches!(
+                    message,
+                    HostMessage::Heartbeat | HostMessage::ClockRequest { .. }
+                );
+                if datagram && !may_be_datagram && self.is_open() {
+                    // Unsequenced, it could be a duplicate or arrive out of
+                    // order: a command must come reliably.
+                    self.touch(now_us);
+                    let id = self.link.session_id();
+                    self.refuse(id, seq, ErrorCode::Unsequenced);
+                    None
+                } else {
+                    self.own(seq, message, now_us)
+                }
+            }
         };
         (used, event)
     }

@@ -127,6 +127,47 @@ fn a_frame_of_a_stale_session_is_refused_with_wrong_session() {
 }
 
 #[test]
+fn a_command_sent_as_a_datagram_is_refused_as_unsequenced() {
+    let (mut h, mut c) = connected(1);
+    let id = c.session_id();
+    let frame = |message: HostMessage| {
+        let mut out = [0u8; MAX_FRAME_LEN];
+        let n = ballista_shared::frame::encode_frame(
+            &ballista_shared::Envelope {
+                session_id: id,
+                seq: 0,
+                ack: 1,
+                credit: 0,
+                body: ballista_shared::Body::Datagram(message),
+            },
+            &mut out,
+        )
+        .unwrap();
+        out[..n].to_vec()
+    };
+    // A Stop (or any command) as a datagram never reaches the executor ...
+    let (_, ev) = c.receive(&frame(HostMessage::Stop), 1_000);
+    assert_eq!(ev, None);
+    let ev = ctrl_to_host(&mut c, &mut h, 1_000);
+    assert!(
+        ev.iter().any(|e| matches!(e, HostEvent::Message(ControllerMessage::Rejected { reject, .. }) if reject.code == ErrorCode::Unsequenced)),
+        "{ev:?}"
+    );
+    // ... while a heartbeat and a clock request may come that way.
+    let (_, ev) = c.receive(&frame(HostMessage::Heartbeat), 2_000);
+    assert_eq!(ev, None);
+    let (_, ev) = c.receive(&frame(HostMessage::ClockRequest { host_send_us: 5 }), 2_000);
+    assert_eq!(ev, None);
+    let ev = ctrl_to_host(&mut c, &mut h, 2_000);
+    assert!(
+        !ev.iter()
+            .any(|e| matches!(e, HostEvent::Message(ControllerMessage::Rejected { .. }))),
+        "{ev:?}"
+    );
+    assert!(c.is_open());
+}
+
+#[test]
 fn the_watchdog_closes_a_silent_session() {
     let (_h, mut c) = connected(1);
     assert_eq!(c.poll(150_000), None);

@@ -171,6 +171,7 @@ pub fn error_code() -> impl Strategy<Value = ErrorCode> {
         MissingDerivative,
         KnotCountMismatch,
         WrongPhase,
+        Unsequenced,
     ])
 }
 
