@@ -799,9 +799,15 @@ impl Executor {
                 self.fault(now_us, FaultKind::InvalidMeasurement, 0, f32::NAN, f32::NAN);
             }
         }
-        if matches!(self.phase, Phase::Idle | Phase::Armed | Phase::Faulted) {
-            // Nothing moves: a new speed scale applies at once (no slew).
-            self.scale.current_q16 = self.scale_target_q16;
+        // Nothing moves: a new speed scale applies at once (no slew), except
+        // while armed with a release just timed with the current one.
+        match self.phase {
+            Phase::Idle | Phase::Faulted => {
+                self.hold_scale = false;
+                self.scale.current_q16 = self.scale_target_q16;
+            }
+            Phase::Armed if !self.hold_scale => self.scale.current_q16 = self.scale_target_q16,
+            _ => {}
         }
         let release_at_us = match (self.phase, self.stop) {
             (Phase::Armed, _) => self.tick_armed(now_us),

@@ -502,3 +502,44 @@ fn a_replacement_that_cuts_off_an_armed_release_reports_it_gated() {
     assert!(!all.iter().any(|e| matches!(e, Event::ReleaseFired { .. })));
     assert_eq!(exec.stats().releases_gated, 1);
 }
+
+#[test]
+fn a_speed_scale_that_arrives_after_a_release_was_announced_waits_a_tick() {
+    // Start at 99.7 ms, release 0.1 ms later: the tick at 98 ms announces
+    // it for 99.8 ms, timed with scale 1. A new scale arriving before the
+    // trajectory starts must not apply before that instant.
+    let mut exec = Executor::new(ControllerConfig::ur5e_default());
+    let mut plant = Plant::at(&HOME);
+    step(&mut exec, &mut plant, 0);
+    let knots = sampled(throw(), 1_000_000, 10_000, Interpolation::Quintic);
+    let mut h = header(1, Interpolation::Quintic);
+    h.start = StartTime::AtControllerTime(99_700);
+    send(&mut exec, h, &knots, 1000).unwrap();
+    exec.handle(
+        0,
+        HostMessage::ReleaseArm {
+            trajectory_id: 1,
+            release: release(100, &q_at(1e-4), 0.05, 0, ReleaseMode::Timed),
+        },
+        1000,
+    )
+    .unwrap();
+    for k in 1..=98u64 {
+        let sp = step(&mut exec, &mut plant, k * PERIOD_US);
+        assert_eq!(sp.release_at_us.is_some(), k == 98, "tick {k}");
+    }
+    exec.handle(0, HostMessage::SpeedScale { scale: 0.5 }, 98_500)
+        .unwrap();
+    step(&mut exec, &mut plant, 99_000);
+    assert_eq!(exec.speed_scale(), 1.0, "held for the announced release");
+    step(&mut exec, &mut plant, 100_000);
+    // 300 µs of path at scale 1 since the start; the new scale slews from here.
+    assert_eq!(exec.path_time_us(), 300);
+    let mut last = 1.0;
+    for k in 101..400u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+        assert!(exec.speed_scale() <= last, "tick {k}");
+        last = exec.speed_scale();
+    }
+    assert!(last < 1.0);
+}
