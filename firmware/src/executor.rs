@@ -154,8 +154,8 @@ pub struct Executor {
     /// Keep the speed scale for the next tick: a release announced for it
     /// was timed with the current scale.
     hold_scale: bool,
-    /// Controller time of the last tick, µs.
-    last_tick_us: Option<u64>,
+    /// Controller time of the last tick, µs (0 before the first).
+    last_tick_us: u64,
     events: Deque<Event, EVENT_QUEUE>,
     telemetry: Option<Telemetry>,
     telemetry_every: u32,
@@ -199,7 +199,7 @@ impl Executor {
             gripper: GripperState::Closed,
             open_at_us: None,
             hold_scale: false,
-            last_tick_us: None,
+            last_tick_us: 0,
             events: Deque::new(),
             telemetry: None,
             telemetry_every,
@@ -763,9 +763,8 @@ impl Executor {
     /// measurement; returns the command.
     pub fn tick(&mut self, now_us: u64, measured: &Measured) -> Setpoint {
         self.stats.ticks = self.stats.ticks.wrapping_add(1);
-        let clock_went_back = self.last_tick_us.is_some_and(|last| now_us < last);
-        let went_back_us = self.last_tick_us.unwrap_or(now_us).saturating_sub(now_us);
-        self.last_tick_us = Some(now_us);
+        let last_tick_us = self.last_tick_us;
+        self.last_tick_us = now_us;
         let measurement_ok = self.take_measurement(measured);
         if (!self.hold_valid || self.hold_next_measurement) && measurement_ok {
             self.cmd = JointState::at_rest(self.meas_q);
@@ -777,18 +776,8 @@ impl Executor {
             self.gripper = GripperState::Open;
             self.open_at_us = None;
         }
-        if clock_went_back {
-            // Every time the executor holds (trajectory start, stop start,
-            // release instant) is on the old time base: stop from the
-            // current command on the new one.
-            self.open_at_us = None;
-            self.fault(
-                now_us,
-                FaultKind::ClockWentBack,
-                0,
-                went_back_us as f32,
-                0.0,
-            );
+        if now_us < last_tick_us {
+            self.clock_went_back(now_us, last_tick_us - now_us);
         }
         let moving = matches!(self.phase, Phase::Running)
             || (self.phase == Phase::Stopping && self.stop == Stop::Path);
@@ -872,6 +861,16 @@ impl Executor {
         if let Some((kind, joint, value, limit)) = fault {
             self.fault(now_us, kind, joint as u8, value, limit);
         }
+    }
+
+    /// Every time the executor holds (trajectory start, stop start, release
+    /// instant) is on the old time base: stop from the current command on
+    /// the new one. Out of line: it never runs in a healthy tick.
+    #[cold]
+    #[inline(never)]
+    fn clock_went_back(&mut self, now_us: u64, by_us: u64) {
+        self.open_at_us = None;
+        self.fault(now_us, FaultKind::ClockWentBack, 0, by_us as f32, 0.0);
     }
 
     fn fault(&mut self, now_us: u64, kind: FaultKind, joint: u8, value: f32, limit: f32) {
@@ -985,13 +984,23 @@ impl Executor {
 
     /// A due replacement takes over at its path time.
     fn switch_to_pending(&mut self, now_us: u64) {
-        let (Some(pending), Some(active)) = (self.pending, self.active) else {
+        let (Some(pending), Some(_)) = (&self.pending, &self.active) else {
             return;
         };
         let at_q16 = u64::from(pending.replace_at_us.unwrap_or(0)) << Q16;
         if self.clock.path_q16 < at_q16 {
             return;
         }
+        self.switch_now(now_us, at_q16);
+    }
+
+    /// The switch itself, once per replacement: out of line, so the
+    /// running tick's common path stays short.
+    #[inline(never)]
+    fn switch_now(&mut self, now_us: u64, at_q16: u64) {
+        let (Some(pending), Some(active)) = (self.pending, self.active) else {
+            return;
+        };
         if !pending.ready(self.buffer.free() == 0) {
             self.stats.underruns = self.stats.underruns.saturating_add(1);
             self.push_event(Event::Underrun {
