@@ -33,7 +33,7 @@ use cortex_m_rt::{entry, exception};
 use embedded_alloc::LlffHeap as Heap;
 
 use crate::plant::SimPlant;
-use crate::uart::Uart;
+use crate::uart::{TxQueue, Uart};
 
 /// Bus and SysTick clock of the MPS2 FPGA images, Hz.
 const SYSCLK_HZ: u32 = 25_000_000;
@@ -42,6 +42,8 @@ const COUNTS_PER_US: u32 = SYSCLK_HZ / 1_000_000;
 /// Bytes of the static heap the stop planner's buffers live in (sized at
 /// init, never grown).
 const HEAP_BYTES: usize = 20 * 1024;
+/// Bytes the link's transmit queue holds: four frames.
+const TX_QUEUE_BYTES: usize = 4 * MAX_FRAME_LEN;
 /// The arm's pose at power-up, rad (a UR5e-like home).
 pub const HOME_RAD: [f32; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
 
@@ -130,6 +132,8 @@ fn main() -> ! {
     unsafe { NVIC::unmask(Irq(gripper::TIMER0_IRQ)) };
 
     let mut frame = [0u8; MAX_FRAME_LEN];
+    let tx: &'static mut TxQueue<TX_QUEUE_BYTES> =
+        cortex_m::singleton!(: TxQueue<TX_QUEUE_BYTES> = TxQueue::new()).expect("taken once");
     let mut rx = [0u8; 256];
     let mut last_tick = TICKS.load(Ordering::Acquire);
     // SysTick counts in u32, which wraps after 49.7 days at 1 kHz; the
@@ -221,9 +225,15 @@ fn main() -> ! {
             let at_us = u64::from(fired) * u64::from(period_us) + u64::from(counts / COUNTS_PER_US);
             let _ = writeln!(log, "release output switched at_us={at_us}");
         }
-        while let Some(n) = controller.poll_transmit(now_us, &mut frame) {
-            link.write_all(&frame[..n]);
+        // Frames leave the session only when the queue has room for one:
+        // what the UART cannot take yet stays with the session, never lost.
+        while tx.free() >= MAX_FRAME_LEN {
+            let Some(n) = controller.poll_transmit(now_us, &mut frame) else {
+                break;
+            };
+            tx.push_frame(&frame[..n]);
         }
+        tx.pump(&link);
     }
 }
 

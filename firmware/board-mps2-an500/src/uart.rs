@@ -58,7 +58,17 @@ impl Uart {
         n
     }
 
-    /// Writes all bytes, waiting while the transmit buffer is full.
+    /// Writes one byte if the transmit buffer has room; `false` if not.
+    pub fn try_write(&self, byte: u8) -> bool {
+        if self.read(STATE) & STATE_TX_FULL != 0 {
+            return false;
+        }
+        self.write(DATA, u32::from(byte));
+        true
+    }
+
+    /// Writes all bytes, waiting while the transmit buffer is full (the
+    /// text log only: the servo loop sends through a [`TxQueue`]).
     pub fn write_all(&self, bytes: &[u8]) {
         for &b in bytes {
             while self.read(STATE) & STATE_TX_FULL != 0 {}
@@ -71,5 +81,48 @@ impl core::fmt::Write for Uart {
     fn write_str(&mut self, s: &str) -> core::fmt::Result {
         self.write_all(s.as_bytes());
         Ok(())
+    }
+}
+
+/// Bytes waiting for a UART's transmit buffer: the servo loop hands whole
+/// frames to it and moves on, and [`TxQueue::pump`] feeds the UART as it
+/// empties, so a slow or stalled reader never holds up a tick.
+pub struct TxQueue<const N: usize> {
+    bytes: heapless::Deque<u8, N>,
+}
+
+impl<const N: usize> TxQueue<N> {
+    /// An empty queue.
+    pub const fn new() -> Self {
+        Self {
+            bytes: heapless::Deque::new(),
+        }
+    }
+
+    /// Free bytes.
+    pub fn free(&self) -> usize {
+        N - self.bytes.len()
+    }
+
+    /// Queues a whole frame, or nothing when it does not fit (`false`).
+    pub fn push_frame(&mut self, frame: &[u8]) -> bool {
+        if frame.len() > self.free() {
+            return false;
+        }
+        for &b in frame {
+            let _ = self.bytes.push_back(b);
+        }
+        true
+    }
+
+    /// Moves bytes into the UART until its buffer is full or the queue is
+    /// empty; at most `N` bytes per call.
+    pub fn pump(&mut self, uart: &Uart) {
+        while let Some(&b) = self.bytes.front() {
+            if !uart.try_write(b) {
+                break;
+            }
+            self.bytes.pop_front();
+        }
     }
 }
