@@ -199,6 +199,19 @@ fn csv_errors_name_line_and_column() {
         "time_s,x,y,z,qx,qy,qz,qw,release\n0,0.5,0,0.3,1,0,0,0,0\n0.01,0.5,zz,0.3,1,0,0,0,0\n";
     let err = parse_throw_csv(text).unwrap_err();
     assert_eq!(err.to_string(), "line 3, column `y`: `zz` is not a number");
+    // Rows beyond the wire's 4294.97 s are refused while parsing, before
+    // anything is planned (a long demonstration used to exhaust memory).
+    let text = "time_s,x,y,z,qx,qy,qz,qw,release\n1,0.5,0,0.3,1,0,0,0,0\n2,0.5,0,0.3,1,0,0,0,0\n5000,0.5,0,0.3,1,0,0,0,1\n";
+    let err = parse_throw_csv(text).unwrap_err();
+    assert!(
+        matches!(err, CsvThrowError::TooLong { line: 4, .. }),
+        "{err}"
+    );
+    assert!(
+        err.to_string()
+            .starts_with("line 4: time 5000 s is 4999 s after the first row"),
+        "{err}"
+    );
     let text =
         "time_s,x,y,z,qx,qy,qz,qw,release\n0,0.5,0,0.3,1,0,0,0,0\n0.01,0.5,0,0.3,1,0,0,0,1.5\n";
     assert!(parse_throw_csv(text)

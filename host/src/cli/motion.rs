@@ -139,7 +139,9 @@ pub enum MotionCommand {
         /// Learned throw: CSV time_s,x,y,z,qx,qy,qz,qw,release.
         #[arg(long)]
         csv: Option<PathBuf>,
-        /// Start configuration (rest) in rad.
+        /// Start configuration (rest) in rad. With --csv it seeds the IK of
+        /// the first row, where the trajectory starts (move the arm there
+        /// first).
         #[arg(
             long,
             allow_hyphen_values = true,

@@ -70,6 +70,18 @@ pub enum CsvThrowError {
     /// Too few rows to form a motion.
     #[error("a throw needs at least 2 rows, got {0}")]
     TooShort(usize),
+    /// The rows span more time than the wire protocol's µs clock carries.
+    #[error("line {line}: time {t_s} s is {span_s} s after the first row, beyond the {max_s:.2} s a trajectory may last")]
+    TooLong {
+        /// 1-based line of the first row beyond the limit.
+        line: usize,
+        /// Its time.
+        t_s: f64,
+        /// Its distance from the first row's time.
+        span_s: f64,
+        /// The limit.
+        max_s: f64,
+    },
     /// The release signal never crosses 0.5 (the seed scores this as an
     /// infinite throw error).
     #[error("the release signal never crosses 0.5")]
@@ -166,6 +178,18 @@ pub fn parse_throw_csv(text: &str) -> Result<Vec<ThrowSample>, CsvThrowError> {
         if let Some(prev) = out.last() {
             if v[0] <= prev.t_s {
                 return Err(CsvThrowError::TimeNotIncreasing { line, t_s: v[0] });
+            }
+        }
+        if let Some(first) = out.first() {
+            let max_s = f64::from(u32::MAX) * 1e-6;
+            let span_s = v[0] - first.t_s;
+            if span_s > max_s {
+                return Err(CsvThrowError::TooLong {
+                    line,
+                    t_s: v[0],
+                    span_s,
+                    max_s,
+                });
             }
         }
         out.push(ThrowSample {
