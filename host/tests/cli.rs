@@ -525,6 +525,50 @@ fn parallel_grasps_from_boxes_are_checked_against_the_bin_walls() {
             .clone()
     };
     let grasp = |camera: &std::path::Path| grasps(camera, &dets, "3")[0].clone();
+    // An image without a valid pixel, and a parcel box, are refused by name.
+    let zeros = dir.join("zeros.png");
+    ballista_vision::depth::DepthImage::empty(640, 400)
+        .write_png(&zeros, 0.1)
+        .unwrap();
+    let parcel = dir.join("parcel.json");
+    std::fs::write(
+        &parcel,
+        r#"{"detections": [{"class": "parcel", "bbox_px": [10, 10, 50, 50]}]}"#,
+    )
+    .unwrap();
+    let (c, z, p) = (
+        camera.to_str().unwrap(),
+        zeros.to_str().unwrap(),
+        parcel.to_str().unwrap(),
+    );
+    fails_with(
+        &["grasp", "--depth", z, "--camera", c],
+        "zeros.png: the depth image has no valid pixel",
+    );
+    fails_with(
+        &[
+            "grasp",
+            "--depth",
+            depth.to_str().unwrap(),
+            "--camera",
+            c,
+            "--detections",
+            p,
+        ],
+        "parcel.json: detection 0 is a parcel",
+    );
+    fails_with(
+        &[
+            "grasp",
+            "--depth",
+            depth.to_str().unwrap(),
+            "--camera",
+            c,
+            "--table",
+            z,
+        ],
+        "zeros.png: the table image has no valid pixel",
+    );
     let free = grasp(&camera);
     assert_eq!(free["valid"], true, "{free}");
     // A box over the whole 640 × 400 image first in the file (too wide to

@@ -252,10 +252,29 @@ impl VisionCommand {
                 image
                     .check_size(&k)
                     .with_context(|| depth.display().to_string())?;
+                anyhow::ensure!(
+                    image.valid_count() > 0,
+                    "{}: the depth image has no valid pixel (every value is 0)",
+                    depth.display()
+                );
                 let dets = detections
                     .as_ref()
                     .map(|p| Detections::read(p, k.width, k.height))
                     .transpose()?;
+                if let (Some(d), Some(p)) = (&dets, &detections) {
+                    // Bin mode grasps bottles and cans; parcel mode takes no boxes.
+                    if let Some(i) = d
+                        .detections
+                        .iter()
+                        .position(|det| det.class == Some(ObjectClass::Parcel))
+                    {
+                        anyhow::bail!(
+                            "{}: detection {i} is a parcel; boxes name bottles or cans \
+                             (parcels are found without boxes, with --table)",
+                            p.display()
+                        );
+                    }
+                }
                 let base_T_camera = info.base_T_camera.as_ref().map(|_| info.base_t_camera());
                 let up_camera = base_T_camera
                     .map(|b| b.inverse().rotation * Vector3::z())
@@ -266,6 +285,11 @@ impl VisionCommand {
                     table_img
                         .check_size(&k)
                         .with_context(|| table.display().to_string())?;
+                    anyhow::ensure!(
+                        table_img.valid_count() > 0,
+                        "{}: the table image has no valid pixel (every value is 0)",
+                        table.display()
+                    );
                     let cfg = ParcelConfig {
                         sigma_at_1m_m: sigma_mm_at_1m / 1000.0,
                         ..ParcelConfig::default()

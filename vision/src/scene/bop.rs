@@ -146,7 +146,13 @@ pub fn write_dataset_header(out: &Path, sensor: &Sensor) -> Result<(), VisionErr
         &out.join("models_info.json"),
         &json!({
             "1": {"class": "bottle",
-                  "diameter": ((bottle_len_mm).powi(2) + (2000.0 * b.body_radius_m).powi(2)).sqrt(),
+                  // The farthest two surface points: a body's bottom rim and
+                  // the opposite side of the neck's top rim (the body's own
+                  // diagonal is shorter for any bottle with a neck).
+                  "diameter": (bottle_len_mm.powi(2)
+                      + (1000.0 * (b.body_radius_m + b.neck_radius_m)).powi(2))
+                      .sqrt()
+                      .max((b.body_length_m * 1000.0).hypot(2000.0 * b.body_radius_m)),
                   "min_x": -b.body_radius_m * 1000.0, "size_x": 2000.0 * b.body_radius_m,
                   "min_y": -b.body_length_m * 500.0, "size_y": bottle_len_mm,
                   "min_z": -b.body_radius_m * 1000.0, "size_z": 2000.0 * b.body_radius_m},
@@ -185,7 +191,12 @@ pub fn write_scene(
     write_masks: bool,
 ) -> Result<PathBuf, VisionError> {
     let dir = out.join("test").join(format!("{scene_id:06}"));
-    for sub in ["depth", "mask", "mask_visib", "camera"] {
+    let subs: &[&str] = if write_masks {
+        &["depth", "mask", "mask_visib", "camera"]
+    } else {
+        &["depth", "camera"]
+    };
+    for sub in subs {
         mkdir(&dir.join(sub))?;
     }
     let mut scene_camera = Map::new();
