@@ -16,8 +16,13 @@ pub const MAX_FOV_DEG: f64 = 170.0;
 pub const DEPTH_SCALE_MM_RANGE: std::ops::RangeInclusive<f64> = 0.001..=100.0;
 
 /// Pinhole intrinsics without distortion (depth images are rectified).
+///
+/// In memory the principal point is measured from the image's left and top
+/// edges (pixel centres at integer + 0.5). Files hold OpenCV's convention,
+/// as camera SDKs, ROS `CameraInfo` and BOP's `cam_K` do: pixel centres at
+/// integers, so `cx` in a file is this `cx` − 0.5 ([`IntrinsicsFile`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "IntrinsicsFile", into = "IntrinsicsFile")]
 pub struct Intrinsics {
     /// Image width in pixels.
     pub width: u32,
@@ -27,10 +32,56 @@ pub struct Intrinsics {
     pub fx: f64,
     /// Focal length along y in pixels.
     pub fy: f64,
-    /// Principal point x in pixels (pixel centres at integer + 0.5).
+    /// Principal point x in pixels from the left image edge (pixel centres
+    /// at integer + 0.5).
     pub cx: f64,
-    /// Principal point y in pixels.
+    /// Principal point y in pixels from the top image edge.
     pub cy: f64,
+}
+
+/// [`Intrinsics`] as files write them: OpenCV's convention, the centre of
+/// the top-left pixel at (0, 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntrinsicsFile {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Focal length along x in pixels.
+    pub fx: f64,
+    /// Focal length along y in pixels.
+    pub fy: f64,
+    /// Principal point x in pixels, pixel centres at integers.
+    pub cx: f64,
+    /// Principal point y in pixels, pixel centres at integers.
+    pub cy: f64,
+}
+
+impl From<IntrinsicsFile> for Intrinsics {
+    fn from(f: IntrinsicsFile) -> Self {
+        Self {
+            width: f.width,
+            height: f.height,
+            fx: f.fx,
+            fy: f.fy,
+            cx: f.cx + 0.5,
+            cy: f.cy + 0.5,
+        }
+    }
+}
+
+impl From<Intrinsics> for IntrinsicsFile {
+    fn from(k: Intrinsics) -> Self {
+        Self {
+            width: k.width,
+            height: k.height,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx - 0.5,
+            cy: k.cy - 0.5,
+        }
+    }
 }
 
 impl Intrinsics {
@@ -63,9 +114,12 @@ impl Intrinsics {
             }
         }
         for (name, v, size) in [("cx", self.cx, self.width), ("cy", self.cy, self.height)] {
+            // Named as the file writes it (pixel centres at integers).
+            let file_v = v - 0.5;
             if !v.is_finite() || !(0.0..=f64::from(size)).contains(&v) {
                 return Err(VisionError::Intrinsics(format!(
-                    "{name} = {v:?} must lie in the image, 0..={size} px"
+                    "{name} = {file_v:?} must lie in the image, -0.5..={} px",
+                    f64::from(size) - 0.5
                 )));
             }
         }
@@ -137,9 +191,10 @@ impl Intrinsics {
         Some((u as u32, v as u32))
     }
 
-    /// The 3x3 matrix K, row-major (BOP's `cam_K`).
+    /// The 3x3 matrix K, row-major, in OpenCV's convention (BOP's `cam_K`).
     pub fn k_row_major(&self) -> [f64; 9] {
-        [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
+        let f = IntrinsicsFile::from(*self);
+        [f.fx, 0.0, f.cx, 0.0, f.fy, f.cy, 0.0, 0.0, 1.0]
     }
 }
 
@@ -265,6 +320,36 @@ mod tests {
     #[test]
     fn a_plain_camera_file_is_accepted() {
         assert!(check(&camera_json(K, "")).is_ok());
+    }
+
+    /// Files hold OpenCV's convention, as BOP's toolkit back-projects depth
+    /// (`X = (u − cx)·Z/fx` over `u = 0, 1, …`): pixel centres at integers.
+    #[test]
+    fn files_put_pixel_centres_at_integers_as_opencv_and_bop_do() {
+        let info = check(&camera_json(K, "")).unwrap();
+        let k = info.intrinsics;
+        let m = k.k_row_major();
+        assert_eq!((m[2], m[5]), (320.0, 240.0), "as written in the file");
+        for (col, row) in [(0u32, 0u32), (320, 240), (639, 479), (17, 400)] {
+            let z = 1.25;
+            let p = k.deproject_pixel(col, row, z);
+            let bop = Point3::new(
+                (f64::from(col) - m[2]) * z / m[0],
+                (f64::from(row) - m[5]) * z / m[4],
+                z,
+            );
+            assert!((p - bop).norm() < 1e-12, "{col},{row}: {p} vs {bop}");
+            assert_eq!(k.pixel_of(&p), Some((col, row)));
+        }
+        // Written back, the file reads the same.
+        let text = serde_json::to_string(&k).unwrap();
+        let again: Intrinsics = serde_json::from_str(&text).unwrap();
+        assert_eq!(again, k);
+        assert!(text.contains(r#""cx":320.0"#), "{text}");
+        // A centred camera of even width has its principal point between
+        // the two middle pixels.
+        let c = Intrinsics::from_hfov(640, 480, 1.0);
+        assert_eq!(c.k_row_major()[2], 319.5);
     }
 
     #[test]

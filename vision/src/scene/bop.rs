@@ -135,7 +135,7 @@ pub fn write_dataset_header(out: &Path, sensor: &Sensor) -> Result<(), VisionErr
     write_json(
         &out.join("camera.json"),
         &json!({
-            "cx": k.cx, "cy": k.cy, "fx": k.fx, "fy": k.fy,
+            "cx": k.cx - 0.5, "cy": k.cy - 0.5, "fx": k.fx, "fy": k.fy,
             "width": k.width, "height": k.height, "depth_scale": DEPTH_SCALE_MM,
         }),
     )?;
