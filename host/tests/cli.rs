@@ -402,6 +402,12 @@ fn vision_commands_refuse_bad_arguments_and_write_nothing() {
     );
     fails_with(
         &[
+            "scenes", "--count", "1", "--width", "8192", "--orbit", "64", "--out", out_s,
+        ],
+        "more than the 536870912 a pile's views may hold in memory",
+    );
+    fails_with(
+        &[
             "scenes", "--count", "1", "--preset", "mix+5", "--out", out_s,
         ],
         "the count is not a number",

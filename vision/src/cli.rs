@@ -49,6 +49,10 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
 pub const MAX_SCENES: usize = 1_000_000;
 /// Most orbiting views per pile (every view of a pile is held in memory).
 pub const MAX_ORBIT_VIEWS: usize = 64;
+/// Most pixels over all views of one pile (`scenes` holds every view of a
+/// pile in memory, about 16 bytes per pixel and view, measured at 2048 px
+/// wide: 2^29 pixels is some 8.6 GB).
+pub const MAX_PILE_PIXELS: u64 = 1 << 29;
 /// Most grasps `grasp` prints.
 pub const MAX_GRASPS: usize = 1000;
 /// Most runs per scenario of `clear-parcels`.
@@ -191,6 +195,16 @@ impl VisionCommand {
                     anyhow::ensure!((16..=8192).contains(&w), "--width {w} must be 16..=8192");
                     sensor = sensor.with_width(w);
                 }
+                let k = &sensor.intrinsics;
+                let pixels = u64::from(k.width) * u64::from(k.height) * orbit.max(1) as u64;
+                anyhow::ensure!(
+                    pixels <= MAX_PILE_PIXELS,
+                    "--width {} with {} view(s) is {pixels} pixels per pile, more than the \
+                     {MAX_PILE_PIXELS} a pile's views may hold in memory (about 16 bytes each); \
+                     use fewer views or a smaller width",
+                    k.width,
+                    orbit.max(1)
+                );
                 let mut config = SceneConfig::bin_overhead(preset, sensor);
                 if orbit > 0 {
                     config.views = Views::Orbit {
