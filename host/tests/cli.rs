@@ -94,6 +94,22 @@ fn fk_rejects_wrong_dof_nan_and_unknown_robots() {
         ],
         "start configuration: joint 0 at 9.0 rad is outside its limits",
     );
+    fails_with(
+        &[
+            "throw",
+            "--robot",
+            "ur5e",
+            "--csv",
+            "t.csv",
+            "--ground-z-m",
+            "NaN",
+        ],
+        "--ground-z-m NaN must be a finite height",
+    );
+    fails_with(
+        &["plan", "p.json", "--robot", "ur5e", "--tcp-speed-m-s", "0"],
+        "--tcp-speed-m-s 0.0 must be a speed above 0",
+    );
 }
 
 #[test]

@@ -434,6 +434,9 @@ impl MotionCommand {
                     drag_per_m,
                     ..Flight::default()
                 };
+                if let Some(z) = ground_z_m.filter(|z| !(z.is_finite() && z.abs() <= 100.0)) {
+                    bail!("--ground-z-m {z:?} must be a finite height within ±100 m");
+                }
                 if ground_z_m.is_some() && csv.is_none() {
                     bail!(
                         "--ground-z-m applies to --csv throws only (a --target sets its own plane)"
@@ -509,6 +512,9 @@ impl MotionCommand {
                 check_rate(knot_rate_hz)?;
                 if gridpoints > MAX_GRIDPOINTS {
                     bail!("--gridpoints {gridpoints} must be at most {MAX_GRIDPOINTS}");
+                }
+                if let Some(v) = tcp_speed_m_s.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                    bail!("--tcp-speed-m-s {v:?} must be a speed above 0");
                 }
                 if let Some(d) = duration_s {
                     if !(d.is_finite() && d > 0.0 && d <= MAX_TRAJECTORY_S) {

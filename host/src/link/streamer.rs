@@ -157,6 +157,27 @@ pub fn describe_reject(r: &Reject) -> String {
     if r.limit.is_finite() {
         s.push_str(&format!(", limit {}", r.limit));
     }
+    // What the code means for the person at the arm.
+    let hint = match r.code {
+        ErrorCode::Discontinuous if r.knot == Some(0) => Some(
+            "the trajectory's first knot is not where the arm is (for a replacement: where the \
+             running trajectory is at the switch); move the arm to the start first",
+        ),
+        ErrorCode::Discontinuous => Some(
+            "the replacement time does not lie after the running trajectory's next knot and \
+             before its last",
+        ),
+        ErrorCode::StartInPast => Some("the requested start time has already passed"),
+        ErrorCode::Busy => Some("a trajectory is running; stop it or give a replacement time"),
+        ErrorCode::Faulted => {
+            Some("the controller is faulted; send ResetFault once the arm is at rest")
+        }
+        _ => None,
+    };
+    if let Some(h) = hint {
+        s.push_str(": ");
+        s.push_str(h);
+    }
     s
 }
 
@@ -898,6 +919,22 @@ impl Streamer {
 mod tests {
     use super::*;
     use ballista_shared::units::joint_vector;
+
+    #[test]
+    fn a_start_away_from_the_arm_is_explained_in_words() {
+        let r = Reject::at(ErrorCode::Discontinuous, 0, 2, 0.5, 0.01);
+        assert_eq!(
+            describe_reject(&r),
+            "Discontinuous, knot 0, joint 2, value 0.5, limit 0.01: the trajectory's first knot \
+             is not where the arm is (for a replacement: where the running trajectory is at the \
+             switch); move the arm to the start first"
+        );
+        let plain = Reject::at(ErrorCode::VelocityLimit, 4, 1, 5.0, 3.0);
+        assert_eq!(
+            describe_reject(&plain),
+            "VelocityLimit, knot 4, joint 1, value 5, limit 3"
+        );
+    }
 
     fn knots(n: usize, dt_us: u32) -> Vec<Knot> {
         (0..n)

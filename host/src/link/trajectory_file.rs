@@ -176,7 +176,7 @@ pub enum TrajectoryFileError {
         joint: usize,
     },
     /// Times do not start at 0 or are not strictly increasing.
-    #[error("knot {knot}: t_s {t_s} does not follow {previous_s} (times start at 0 and strictly increase in whole µs)")]
+    #[error("{}", describe_time(*knot, *t_s, *previous_s))]
     NonMonotonicTime {
         /// Knot index.
         knot: usize,
@@ -234,6 +234,17 @@ pub struct LimitViolation {
     pub value: f64,
     /// The limit it broke.
     pub limit: f64,
+}
+
+fn describe_time(knot: usize, t_s: f64, previous_s: f64) -> String {
+    if knot == 0 {
+        format!("knot 0: t_s {t_s} must be 0 (a trajectory starts at its first knot)")
+    } else {
+        format!(
+            "knot {knot}: t_s {t_s} does not follow {previous_s} (times strictly increase in \
+             whole µs)"
+        )
+    }
 }
 
 /// "knot 3" or "release", for messages.
@@ -763,6 +774,22 @@ mod tests {
             e.to_string()
                 .starts_with(&format!("knot {last} (t = 5000 s)")),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn a_first_knot_not_at_zero_is_named_as_such() {
+        let mut r = record();
+        r.knots[0].t_s = -0.5;
+        assert_eq!(
+            r.to_stream().unwrap_err().to_string(),
+            "knot 0: t_s -0.5 must be 0 (a trajectory starts at its first knot)"
+        );
+        let mut r = record();
+        r.knots[2].t_s = 0.01;
+        assert_eq!(
+            r.to_stream().unwrap_err().to_string(),
+            "knot 2: t_s 0.01 does not follow 0.01 (times strictly increase in whole µs)"
         );
     }
 
