@@ -376,7 +376,9 @@ where
         // Retransmission timeout on the oldest frame in flight.
         if self.cursor > 0 {
             if let Some(sent) = self.unacked.front().and_then(|p| p.sent_at_us) {
-                if now_us.saturating_sub(sent) >= self.rto_us {
+                // A clock that went back (now before the send) counts as
+                // expired: the frame goes again now, on the new time base.
+                if now_us < sent || now_us - sent >= self.rto_us {
                     bump(&mut self.stats.timeouts);
                     self.rto_us = (self.rto_us * 2).min(self.config.max_rto_us);
                     self.rewind();

@@ -147,3 +147,20 @@ fn a_perfect_link_needs_no_retransmission_and_measures_its_rtt() {
     let srtt = a.srtt_us().unwrap();
     assert!((2_000..=3_000).contains(&srtt), "srtt {srtt}");
 }
+
+/// A frame lost just before the clock goes back is sent again at once on
+/// the new time base, not after the clock has caught up with the old one.
+#[test]
+fn a_lost_frame_is_resent_after_the_clock_goes_back() {
+    let mut a = Ep::new(LinkConfig::default());
+    a.open_session(1, 0);
+    a.send(7, 0).unwrap();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    // Sent at 5 s, and lost.
+    assert!(a.poll_transmit(5_000_000, &mut buf).is_some());
+    assert!(a.poll_transmit(5_000_001, &mut buf).is_none());
+    // The clock restarts near zero: the frame goes again.
+    assert!(a.poll_transmit(1_000, &mut buf).is_some(), "resent at once");
+    // And then keeps the usual timeout on the new base.
+    assert!(a.poll_transmit(1_001, &mut buf).is_none());
+}

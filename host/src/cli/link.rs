@@ -23,8 +23,9 @@ pub enum LinkCommand {
     /// Stream TRAJ.json to a controller over a serial port or TCP, or to a
     /// UR robot over RTDE.
     Stream(StreamArgs),
-    /// Plan a throw, stream it to the simulated controller over a PTY,
-    /// execute, release and land; compare with the seed's release scheme.
+    /// See a bin with the simulated camera, pick a bottle and throw it: plan,
+    /// stream to the simulated controller over a PTY, execute, release and
+    /// land; compare with the seed's release scheme.
     Demo(DemoArgs),
 }
 
@@ -62,7 +63,8 @@ pub struct DemoArgs {
     /// Directory for report.json and the plots.
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
-    /// Seed of sensor noise, gripper jitter and link.
+    /// Seed of the pile, the camera's and the arm's sensor noise, gripper
+    /// jitter and link.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Throw target in the base frame, m.

@@ -149,7 +149,8 @@ pub fn plan_demo(
         let (robot, plan) = plan_demo_throw(settings)?;
         return Ok((robot, plan, None));
     };
-    let robot = demo_robot(&settings.cell);
+    // The pick and the throw hold the bottle at the suction cup.
+    let robot = demo_robot(&settings.cell).with_tool(cell.flange_T_tcp);
     let rate_hz = ThrowSettings::default().knot_rate_hz;
     let pick = plan_pick(&robot, cell, &settings.start_q_rad, rate_hz, settings.seed)?;
     let mut plan = plan_throw_from(settings, &robot, &pick.q_lift_rad)?;

@@ -24,8 +24,17 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::moves::{standoff_pose, JointMove};
-use crate::robot::{Joints, Robot};
+use crate::path::cartesian::CartesianPath;
+use crate::path::follow::{joint_path_from_poses, FollowSettings};
+use crate::robot::{JointLimits, Joints, Robot};
+use crate::timing::{solve_within_limits, PathParametrization, Toppra};
 use crate::trajectory::{MotionSequence, Trajectory};
+
+/// Length of the suction tool the grasp estimator checks, m.
+pub const SUCTION_TOOL_LENGTH_M: f64 = match ballista_vision::grasp::Gripper::SUCTION {
+    ballista_vision::grasp::Gripper::Suction { tool_length_m, .. } => tool_length_m,
+    _ => 0.25,
+};
 
 /// The bin, the camera over it and the pick's approach.
 #[derive(Clone, Debug)]
@@ -44,15 +53,22 @@ pub struct PickCell {
     pub standoff_m: f64,
     /// Height the grasped bottle is lifted by, straight up, m.
     pub lift_m: f64,
+    /// The suction tool: the cup's lip (the TCP) in the flange frame. As
+    /// long as the tool the grasp estimator's approach check clears.
+    pub flange_T_tcp: Isometry3<f64>,
+    /// Share of the joint speed and acceleration limits for the straight
+    /// approach and lift inside the bin (MoveIt's scaling factors).
+    pub straight_scale: f64,
 }
 
 impl PickCell {
     /// A 400 × 300 mm tote with 150 mm walls beside the arm, six 0.5 l
     /// bottles, a Zivid-class camera 1.0 m above its floor (static, as the
-    /// seed's), 100 mm pre-grasp standoff and a 250 mm lift.
+    /// seed's), 100 mm pre-grasp standoff, a 150 mm lift, the estimator's
+    /// 250 mm suction tool, straight moves at a quarter of the limits.
     pub fn demo() -> Self {
         Self {
-            base_T_bin: Isometry3::translation(0.0, -0.5, 0.0),
+            base_T_bin: Isometry3::translation(0.0, -0.45, 0.0),
             bin: Bin {
                 inner_length_m: 0.40,
                 inner_width_m: 0.30,
@@ -63,7 +79,9 @@ impl PickCell {
             camera_height_m: 1.0,
             sensor: Sensor::zivid(),
             standoff_m: 0.10,
-            lift_m: 0.25,
+            lift_m: 0.15,
+            flange_T_tcp: Isometry3::translation(0.0, 0.0, SUCTION_TOOL_LENGTH_M),
+            straight_scale: 0.25,
         }
     }
 }
@@ -84,6 +102,14 @@ pub enum PickError {
         pose: &'static str,
         /// Its position in the base frame.
         at: [f64; 3],
+        /// Why.
+        reason: String,
+    },
+    /// A straight move (approach or lift) could not be followed or timed.
+    #[error("{leg}: {reason}")]
+    Straight {
+        /// Which move.
+        leg: &'static str,
         /// Why.
         reason: String,
     },
@@ -216,9 +242,12 @@ pub fn see(cell: &PickCell, seed: u64) -> Result<Sighting, PickError> {
     })
 }
 
-/// Sees the bin and plans the pick from `start_q_rad` (at rest): the
-/// inverse kinematics of pre-grasp, grasp and lift nearest to the previous
-/// configuration, and jerk-limited moves between them.
+/// Sees the bin and plans the pick from `start_q_rad` (at rest) for
+/// `robot`, which must carry the cell's tool: a jerk-limited move to the
+/// pre-grasp (the IK solution nearest to the start), then straight lines
+/// down to the grasp and up by the lift, each followed by IK pose by pose
+/// (as MoveIt's Cartesian planner) and timed by TOPP-RA at
+/// [`PickCell::straight_scale`] of the limits.
 pub fn plan_pick(
     robot: &Robot,
     cell: &PickCell,
@@ -230,40 +259,34 @@ pub fn plan_pick(
     let grasp = sighting.base_T_grasp;
     let pre = standoff_pose(&grasp, cell.standoff_m);
     let lift = Translation3::new(0.0, 0.0, cell.lift_m) * grasp;
-    let solve = |pose: &'static str, target: &Isometry3<f64>, seed_q: &[f64]| {
-        robot
-            .ik_nearest(target, seed_q)
-            .map_err(|e| PickError::Unreachable {
-                pose,
-                at: target.translation.vector.into(),
-                reason: e.to_string(),
-            })
-    };
-    let q_pre = solve("pre-grasp", &pre, start_q_rad)?;
-    let q_grasp = solve("grasp", &grasp, &q_pre)?;
-    let q_lift = solve("lift", &lift, &q_grasp)?;
-    let leg = |leg: &'static str, from: &[f64], to: &[f64]| {
-        JointMove::rest_to_rest(from, to, &robot.limits).map_err(|e| PickError::Move {
-            leg,
+    let q_pre = robot
+        .ik_nearest(&pre, start_q_rad)
+        .map_err(|e| PickError::Unreachable {
+            pose: "pre-grasp",
+            at: pre.translation.vector.into(),
             reason: e.to_string(),
-        })
-    };
-    let motion = MotionSequence::new(vec![
-        Box::new(leg("to the pre-grasp", start_q_rad, &q_pre)?),
-        Box::new(leg("approach", &q_pre, &q_grasp)?),
-        Box::new(leg("lift", &q_grasp, &q_lift)?),
-    ]);
+        })?;
+    let to_pre = JointMove::rest_to_rest(start_q_rad, &q_pre, &robot.limits).map_err(|e| {
+        PickError::Move {
+            leg: "to the pre-grasp",
+            reason: e.to_string(),
+        }
+    })?;
+    let scaled = scaled_limits(&robot.limits, cell.straight_scale);
+    let (approach, q_grasp) = straight(robot, &scaled, "approach", &pre, &grasp, &q_pre)?;
+    let (rise, q_lift) = straight(robot, &scaled, "lift", &grasp, &lift, &q_grasp)?;
+    let motion = MotionSequence::new(vec![Box::new(to_pre), Box::new(approach), Box::new(rise)]);
     let trajectory = Trajectory::from_motion(&motion, knot_rate_hz);
     let (dp_mm, da_deg) = reference_errors(&sighting);
     let t = grasp.translation.vector;
     let q = grasp.rotation.quaternion();
-    let approach = grasp.rotation * Vector3::z();
+    let approach_z = grasp.rotation * Vector3::z();
     let report = PickReport {
         sensor: "zivid",
         bottles_in_bin: sighting.objects.len(),
         base_T_grasp_translation_m: [t.x, t.y, t.z],
         base_T_grasp_rotation_xyzw: [q.i, q.j, q.k, q.w],
-        approach_tilt_deg: (-approach.z).clamp(-1.0, 1.0).acos().to_degrees(),
+        approach_tilt_deg: (-approach_z.z).clamp(-1.0, 1.0).acos().to_degrees(),
         grasp_position_error_mm: dp_mm,
         grasp_rotation_error_deg: da_deg,
         duration_s: trajectory.duration_s,
@@ -276,6 +299,61 @@ pub fn plan_pick(
         trajectory,
         report,
     })
+}
+
+/// `limits` with speeds and accelerations (and jerks) scaled by `scale`.
+fn scaled_limits(limits: &JointLimits, scale: f64) -> JointLimits {
+    let mut l = limits.clone();
+    for v in l
+        .vel_rad_s
+        .iter_mut()
+        .chain(l.acc_rad_s2.iter_mut())
+        .chain(l.jerk_rad_s3.iter_mut())
+    {
+        *v *= scale;
+    }
+    l
+}
+
+/// A straight TCP line from `from` to `to`, rest to rest, starting at
+/// `start_q` (the IK of `from`): IK every 5 mm, a spline through the
+/// solutions, TOPP-RA within `limits` (checked densely at 1 kHz). Returns
+/// the motion and the configuration at `to`.
+fn straight(
+    robot: &Robot,
+    limits: &JointLimits,
+    leg: &'static str,
+    from: &Isometry3<f64>,
+    to: &Isometry3<f64>,
+    start_q: &Joints,
+) -> Result<(PathParametrization, Joints), PickError> {
+    let fail = |reason: String| PickError::Straight { leg, reason };
+    let poses = CartesianPath {
+        base_T_waypoints: vec![*from, *to],
+        blend_radius_m: 0.0,
+    }
+    .densify(0.005, 0.05)
+    .map_err(|e| fail(e.to_string()))?;
+    let path = joint_path_from_poses(robot, &poses, start_q, &FollowSettings::default())
+        .map_err(|e| fail(e.to_string()))?;
+    let problem = Toppra {
+        path: &path,
+        vel_limits_rad_s: &limits.vel_rad_s,
+        acc_limits_rad_s2: &limits.acc_rad_s2,
+        tcp_speed: None,
+        gridpoints: 200,
+        sd_start: 0.0,
+        sd_end: 0.0,
+    };
+    let motion = solve_within_limits(&problem, limits, 1000.0, 1e-6)
+        .map_err(|e| fail(e.to_string()))?
+        .solution
+        .parametrization;
+    let mut end = crate::trajectory::JointState::default();
+    use crate::trajectory::Motion;
+    motion.sample_into(motion.duration_s(), &mut end);
+    let q_end: Joints = std::array::from_fn(|j| end.q[j]);
+    Ok((motion, q_end))
 }
 
 /// Position (mm) and angle (degrees) from the grasp to the seed's reference
@@ -327,9 +405,15 @@ mod tests {
 
     const HOME: [f64; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
 
+    fn tooled() -> Robot {
+        UrModel::Ur5e
+            .robot()
+            .with_tool(PickCell::demo().flange_T_tcp)
+    }
+
     #[test]
     fn the_demo_bin_gives_a_reachable_bottle_grasp_close_to_the_ground_truth() {
-        let robot = UrModel::Ur5e.robot();
+        let robot = tooled();
         let plan = plan_pick(&robot, &PickCell::demo(), &HOME, 250.0, 1).unwrap();
         let r = &plan.report;
         assert_eq!(r.bottles_in_bin, 6);
@@ -350,7 +434,7 @@ mod tests {
         );
         assert!(at.rotation.angle_to(&plan.sighting.base_T_grasp.rotation) < 1e-6);
         let lift = robot.fk_tcp(&plan.q_lift_rad).unwrap();
-        assert!((lift.translation.z - at.translation.z - 0.25).abs() < 1e-6);
+        assert!((lift.translation.z - at.translation.z - PickCell::demo().lift_m).abs() < 1e-6);
         // Rest to rest, from the start to the lift.
         let first = &plan.trajectory.knots[0];
         let last = plan.trajectory.knots.last().unwrap();
@@ -359,6 +443,60 @@ mod tests {
             assert!((a - b).abs() < 1e-9);
         }
         assert!(last.qd.iter().all(|v| v.abs() < 1e-9));
+    }
+
+    /// The approach and the lift are straight lines of the cup, and the
+    /// wrist stays above the tote's rim (the 250 mm tool reaches in).
+    #[test]
+    fn the_approach_and_the_lift_are_straight_and_the_wrist_stays_out_of_the_bin() {
+        let robot = tooled();
+        let cell = PickCell::demo();
+        let rim_z = cell.base_T_bin.translation.z + cell.bin.wall_height_m;
+        for seed in 1..=8 {
+            let plan = plan_pick(&robot, &cell, &HOME, 250.0, seed).unwrap();
+            let grasp = plan.sighting.base_T_grasp.translation.vector;
+            let pre = standoff_pose(&plan.sighting.base_T_grasp, cell.standoff_m)
+                .translation
+                .vector;
+            let lift = grasp + Vector3::new(0.0, 0.0, cell.lift_m);
+            let off_line = |p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>| {
+                let d = (b - a).normalize();
+                let t = (p - a).dot(&d).clamp(0.0, (b - a).norm());
+                (p - (a + d * t)).norm()
+            };
+            let (mut worst_approach, mut worst_lift) = (0.0f64, 0.0f64);
+            let mut lowest_flange_z = f64::INFINITY;
+            let mut reached = false;
+            for k in &plan.trajectory.knots {
+                let q: Joints = std::array::from_fn(|j| k.q[j]);
+                let tcp = robot.base_T_tcp(&q).translation.vector;
+                let flange = robot.fk_flange(&q).unwrap().translation.vector;
+                let at_or_below_pre = (tcp - pre).norm() < 1e-6 || reached;
+                if at_or_below_pre {
+                    reached = true;
+                    lowest_flange_z = lowest_flange_z.min(flange.z);
+                    let d = off_line(&tcp, &pre, &grasp).min(off_line(&tcp, &grasp, &lift));
+                    if (tcp - grasp).dot(&(pre - grasp)) >= 0.0 && tcp.z <= pre.z + 1e-9 {
+                        worst_approach = worst_approach.max(d);
+                    } else {
+                        worst_lift = worst_lift.max(d);
+                    }
+                }
+            }
+            assert!(reached, "seed {seed}: the pre-grasp is a knot");
+            assert!(
+                worst_approach < 1e-3,
+                "seed {seed}: {worst_approach} m off the approach line"
+            );
+            assert!(
+                worst_lift < 1e-3,
+                "seed {seed}: {worst_lift} m off the lift line"
+            );
+            assert!(
+                lowest_flange_z > rim_z + 0.05,
+                "seed {seed}: flange at {lowest_flange_z} m"
+            );
+        }
     }
 
     #[test]

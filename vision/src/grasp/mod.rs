@@ -131,7 +131,8 @@ pub struct Grasp {
     pub score: f64,
     /// Gripper opening for a parallel gripper, metres.
     pub opening_width_m: Option<f64>,
-    /// Image pixel of the grasp point.
+    /// Image pixel of the grasp point, in the camera file's convention
+    /// (OpenCV's: pixel centres at integers).
     pub pixel: [f64; 2],
 }
 
@@ -1053,7 +1054,8 @@ pub struct GraspJson {
     /// Parallel-gripper yaw about the camera axis, radians (2-D pipeline).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_rad: Option<f64>,
-    /// Image pixel of the grasp point.
+    /// Image pixel of the grasp point, in the camera file's convention
+    /// (OpenCV's: pixel centres at integers).
     pub pixel: [f64; 2],
 }
 
@@ -1071,7 +1073,8 @@ impl GraspJson {
             score: g.score,
             opening_width_m: g.opening_width_m,
             yaw_rad: None,
-            pixel: g.pixel,
+            // In memory pixels are measured from the image edges.
+            pixel: [g.pixel[0] - 0.5, g.pixel[1] - 0.5],
         }
     }
 }
