@@ -129,6 +129,74 @@ pub struct LimitUsage {
     pub samples: usize,
 }
 
+/// Points per knot interval at which [`knot_interpolant_usage`] evaluates
+/// the speed of the executor's interpolation (its acceleration is found
+/// exactly).
+pub const KNOT_INTERPOLANT_POINTS: usize = 16;
+
+/// Worst use of the speed and acceleration limits (1.0 = at the limit) by
+/// the quintic Hermite segments the executor runs through consecutive
+/// knots (firmware/src/interpolate.rs): accelerations exactly, speeds at
+/// [`KNOT_INTERPOLANT_POINTS`] interior points of each.
+pub fn knot_interpolant_usage(knots: &[Knot], limits: &JointLimits) -> (f64, f64) {
+    let (mut vel, mut acc) = (0.0f64, 0.0f64);
+    for w in knots.windows(2) {
+        let (k0, k1) = (&w[0], &w[1]);
+        let t = k1.t_s - k0.t_s;
+        if t <= 0.0 {
+            continue;
+        }
+        for j in 0..k0.q.len().min(k1.q.len()).min(limits.dof()) {
+            let d = |v: &[f64]| v.get(j).copied().unwrap_or(0.0);
+            let (p0, v0, a0) = (k0.q[j], d(&k0.qd), d(&k0.qdd));
+            let (p1, v1, a1) = (k1.q[j], d(&k1.qd), d(&k1.qdd));
+            // q(τ) = Σ cᵢ τⁱ through both knots' position, velocity and
+            // acceleration.
+            let h = p1 - p0;
+            let c3 = (20.0 * h - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t * t)
+                / (2.0 * t.powi(3));
+            let c4 = (-30.0 * h + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t * t)
+                / (2.0 * t.powi(4));
+            let c5 = (12.0 * h - 6.0 * (v1 + v0) * t + (a1 - a0) * t * t) / (2.0 * t.powi(5));
+            let qdd =
+                |tau: f64| a0 + 6.0 * c3 * tau + 12.0 * c4 * tau * tau + 20.0 * c5 * tau.powi(3);
+            // The acceleration is a cubic in τ: its largest magnitude is at
+            // an end or where its derivative 6c₃ + 24c₄τ + 60c₅τ² vanishes.
+            let mut worst = qdd(0.0).abs().max(qdd(t).abs());
+            let (qa, qb, qc) = (60.0 * c5, 24.0 * c4, 6.0 * c3);
+            let roots = if qa.abs() > 1e-300 {
+                let disc = qb * qb - 4.0 * qa * qc;
+                if disc >= 0.0 {
+                    let r = disc.sqrt();
+                    [(-qb - r) / (2.0 * qa), (-qb + r) / (2.0 * qa)]
+                } else {
+                    [f64::NAN; 2]
+                }
+            } else if qb.abs() > 1e-300 {
+                [-qc / qb, f64::NAN]
+            } else {
+                [f64::NAN; 2]
+            };
+            for tau in roots {
+                if tau > 0.0 && tau < t {
+                    worst = worst.max(qdd(tau).abs());
+                }
+            }
+            acc = acc.max(worst / limits.acc_rad_s2[j]);
+            for i in 1..=KNOT_INTERPOLANT_POINTS {
+                let tau = t * i as f64 / (KNOT_INTERPOLANT_POINTS + 1) as f64;
+                let qd = v0
+                    + a0 * tau
+                    + 3.0 * c3 * tau * tau
+                    + 4.0 * c4 * tau.powi(3)
+                    + 5.0 * c5 * tau.powi(4);
+                vel = vel.max(qd.abs() / limits.vel_rad_s[j]);
+            }
+        }
+    }
+    (vel, acc)
+}
+
 /// Knots at `rate_hz` from 0 to the duration (the last knot exactly at the
 /// end).
 pub fn sample_knots(motion: &dyn Motion, rate_hz: f64) -> Vec<Knot> {

@@ -61,3 +61,56 @@ fn conversion_to_microsecond_knots_rounds_and_checks() {
         Err(KnotConversionError::TimeOutOfRange { index: 1, .. })
     ));
 }
+
+/// The executor's quintic segment between two rest knots is the minimum-jerk
+/// move, whose peak acceleration is 10/√3 · Δq/T² (closed form): the
+/// interpolant check finds it.
+#[test]
+fn the_knot_interpolant_check_finds_the_closed_form_peak_acceleration() {
+    use ballista_host::trajectory::{knot_interpolant_usage, Knot};
+    let limits = UrModel::Ur5e.limits();
+    let (dq, t) = (0.3, 0.4);
+    let rest = |t_s: f64, q0: f64| Knot {
+        t_s,
+        q: vec![q0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        qd: vec![0.0; 6],
+        qdd: vec![0.0; 6],
+    };
+    let (_, acc) = knot_interpolant_usage(&[rest(0.0, 0.0), rest(t, dq)], &limits);
+    let peak = 10.0 / 3f64.sqrt() * dq / (t * t);
+    let found = acc * limits.acc_rad_s2[0];
+    assert!((found - peak).abs() < 1e-9 * peak, "{found} vs {peak}");
+}
+
+/// TOPP-RA's path acceleration switches inside knot intervals; the plan
+/// that `ballista plan` streams keeps the executor's interpolation of its
+/// knots within the limits (it reached 1.25 × before).
+#[test]
+fn time_optimal_knots_keep_the_executors_interpolation_within_the_limits() {
+    use ballista_host::timing::solve_within_limits_at_knots;
+    use ballista_host::trajectory::{knot_interpolant_usage, sample_knots};
+    let limits = UrModel::Ur5e.limits();
+    let wp = vec![
+        vec![0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
+        vec![0.5, -1.2, 1.0, -1.2, -1.57, 0.4],
+    ];
+    let path = JointSpline::new(&wp, None, SplineKind::ClampedCubic).unwrap();
+    let problem = Toppra {
+        path: &path,
+        vel_limits_rad_s: &limits.vel_rad_s,
+        acc_limits_rad_s2: &limits.acc_rad_s2,
+        tcp_speed: None,
+        gridpoints: 1000,
+        sd_start: 0.0,
+        sd_end: 0.0,
+    };
+    let plain = problem.solve().unwrap().parametrization;
+    let (_, before) = knot_interpolant_usage(&sample_knots(&plain, 500.0), &limits);
+    assert!(before > 1.1, "the case overshoots untreated: {before}");
+    let held = solve_within_limits_at_knots(&problem, &limits, 1000.0, Some(500.0), 1e-6)
+        .unwrap()
+        .solution
+        .parametrization;
+    let (vel, acc) = knot_interpolant_usage(&sample_knots(&held, 500.0), &limits);
+    assert!(vel <= 1.0 + 1e-6 && acc <= 1.0 + 1e-6, "{vel} {acc}");
+}

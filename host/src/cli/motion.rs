@@ -15,7 +15,7 @@ use crate::robot::{tool_from_xyz_rpy, Joints, Robot, UrModel, DOF};
 use crate::throw::{
     parse_throw_csv, plan_csv_throw, plan_throw, CsvThrowSettings, Flight, ThrowSettings,
 };
-use crate::timing::{solve_within_limits, TcpSpeedLimit, Toppra};
+use crate::timing::{solve_within_limits_at_knots, TcpSpeedLimit, Toppra};
 use crate::trajectory::{verify_limits, LimitUsage, Motion, Trajectory};
 
 /// Which robot to plan for.
@@ -635,8 +635,14 @@ impl MotionCommand {
                 }
                 // The raw optimum may overshoot between gridpoints; tighten
                 // until the dense 1 kHz check passes (within 1e-6).
-                let verified = solve_within_limits(&problem, &limits, 1000.0, 1e-6)
-                    .with_context(|| format!("planning {}", path.display()))?;
+                let verified = solve_within_limits_at_knots(
+                    &problem,
+                    &limits,
+                    1000.0,
+                    Some(knot_rate_hz),
+                    1e-6,
+                )
+                .with_context(|| format!("planning {}", path.display()))?;
                 let solution = verified.solution;
                 let optimal_duration_s = solution.parametrization.duration_s();
                 let motion = match duration_s {

@@ -27,7 +27,7 @@ use crate::moves::{standoff_pose, JointMove};
 use crate::path::cartesian::CartesianPath;
 use crate::path::follow::{joint_path_from_poses, FollowSettings};
 use crate::robot::{JointLimits, Joints, Robot};
-use crate::timing::{solve_within_limits, PathParametrization, Toppra};
+use crate::timing::{solve_within_limits_at_knots, PathParametrization, Toppra};
 use crate::trajectory::{MotionSequence, Trajectory};
 
 /// Length of the suction tool the grasp estimator checks, m.
@@ -273,8 +273,11 @@ pub fn plan_pick(
         }
     })?;
     let scaled = scaled_limits(&robot.limits, cell.straight_scale);
-    let (approach, q_grasp) = straight(robot, &scaled, "approach", &pre, &grasp, &q_pre)?;
-    let (rise, q_lift) = straight(robot, &scaled, "lift", &grasp, &lift, &q_grasp)?;
+    let line = |leg, from: &Isometry3<f64>, to: &Isometry3<f64>, q: &Joints| {
+        straight(robot, &scaled, knot_rate_hz, leg, from, to, q)
+    };
+    let (approach, q_grasp) = line("approach", &pre, &grasp, &q_pre)?;
+    let (rise, q_lift) = line("lift", &grasp, &lift, &q_grasp)?;
     let motion = MotionSequence::new(vec![Box::new(to_pre), Box::new(approach), Box::new(rise)]);
     let trajectory = Trajectory::from_motion(&motion, knot_rate_hz);
     let (dp_mm, da_deg) = reference_errors(&sighting);
@@ -317,11 +320,13 @@ fn scaled_limits(limits: &JointLimits, scale: f64) -> JointLimits {
 
 /// A straight TCP line from `from` to `to`, rest to rest, starting at
 /// `start_q` (the IK of `from`): IK every 5 mm, a spline through the
-/// solutions, TOPP-RA within `limits` (checked densely at 1 kHz). Returns
+/// solutions, TOPP-RA within `limits` (checked densely at 1 kHz and between
+/// the knots at `knot_rate_hz`). Returns
 /// the motion and the configuration at `to`.
 fn straight(
     robot: &Robot,
     limits: &JointLimits,
+    knot_rate_hz: f64,
     leg: &'static str,
     from: &Isometry3<f64>,
     to: &Isometry3<f64>,
@@ -345,7 +350,7 @@ fn straight(
         sd_start: 0.0,
         sd_end: 0.0,
     };
-    let motion = solve_within_limits(&problem, limits, 1000.0, 1e-6)
+    let motion = solve_within_limits_at_knots(&problem, limits, 1000.0, Some(knot_rate_hz), 1e-6)
         .map_err(|e| fail(e.to_string()))?
         .solution
         .parametrization;

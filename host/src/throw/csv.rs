@@ -11,7 +11,7 @@ use super::plan::{tcp_state, ReleaseState};
 use crate::path::follow::{follow_poses, FollowError, FollowSettings};
 use crate::path::spline::{JointSpline, PathError, SplineKind};
 use crate::robot::{Joints, Robot};
-use crate::timing::{solve_within_limits, TimingError, Toppra, VerifiedError};
+use crate::timing::{solve_within_limits_at_knots, TimingError, Toppra, VerifiedError};
 use crate::trajectory::{
     verify_limits, LimitUsage, LimitViolation, Motion, ReleaseEvent, Trajectory,
 };
@@ -312,7 +312,14 @@ pub fn plan_csv_throw(
         sd_start: 0.0,
         sd_end: 0.0,
     };
-    let solution = solve_within_limits(&problem, &robot.limits, 1000.0, 1e-6)?.solution;
+    let solution = solve_within_limits_at_knots(
+        &problem,
+        &robot.limits,
+        1000.0,
+        Some(settings.knot_rate_hz),
+        1e-6,
+    )?
+    .solution;
     let optimal = solution.parametrization.duration_s();
     let demo = s[s.len() - 1];
     let stretched = demo >= optimal;

@@ -9,7 +9,9 @@ mod verified;
 
 pub use parametrization::PathParametrization;
 pub use toppra::{TcpSpeedLimit, Toppra, ToppraSolution};
-pub use verified::{solve_within_limits, VerifiedError, VerifiedSolution};
+pub use verified::{
+    solve_within_limits, solve_within_limits_at_knots, VerifiedError, VerifiedSolution,
+};
 
 /// Why a path could not be time-parametrized.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

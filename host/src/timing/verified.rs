@@ -57,6 +57,23 @@ pub fn solve_within_limits(
     rate_hz: f64,
     rel_tol: f64,
 ) -> Result<VerifiedSolution, VerifiedError> {
+    solve_within_limits_at_knots(problem, limits, rate_hz, None, rel_tol)
+}
+
+/// [`solve_within_limits`], also holding the limits between the knots the
+/// motion will be streamed as (`knot_rate_hz`): the executor interpolates
+/// them with quintic Hermite segments, which overshoot where the
+/// time-optimal path acceleration switches inside a knot interval
+/// ([`crate::trajectory::knot_interpolant_usage`]). The overshoot is
+/// measured each round and the limits tightened by it, as for the dense
+/// check.
+pub fn solve_within_limits_at_knots(
+    problem: &Toppra<'_>,
+    limits: &JointLimits,
+    rate_hz: f64,
+    knot_rate_hz: Option<f64>,
+    rel_tol: f64,
+) -> Result<VerifiedSolution, VerifiedError> {
     let mut v_scale: f64 = 1.0;
     let mut a_scale: f64 = 1.0;
     let mut usage = LimitUsage {
@@ -84,6 +101,12 @@ pub fn solve_within_limits(
         // Infinite slack: only positions and non-finite values error here;
         // speed and acceleration overshoot are measured and fixed below.
         usage = verify_limits(&solution.parametrization, limits, rate_hz, f64::INFINITY)?;
+        if let Some(knot_rate_hz) = knot_rate_hz {
+            let knots = crate::trajectory::sample_knots(&solution.parametrization, knot_rate_hz);
+            let (v, a) = crate::trajectory::knot_interpolant_usage(&knots, limits);
+            usage.velocity = usage.velocity.max(v);
+            usage.acceleration = usage.acceleration.max(a);
+        }
         if usage.velocity <= 1.0 + rel_tol && usage.acceleration <= 1.0 + rel_tol {
             return Ok(VerifiedSolution {
                 solution,
