@@ -166,6 +166,12 @@ pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robo
             DEFAULT_ACC_RAD_S2
         };
         let axis = Vector3::from(joint.axis.xyz.0);
+        if !axis.iter().all(|v| v.is_finite()) {
+            return Err(bad(format!(
+                "rotation axis [{}, {}, {}] is not finite",
+                axis.x, axis.y, axis.z
+            )));
+        }
         let axis = Unit::try_new(axis, 1e-12).ok_or_else(|| bad("zero rotation axis".into()))?;
         joints.push(RevoluteJoint {
             name: joint.name.clone(),

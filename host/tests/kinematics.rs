@@ -277,4 +277,12 @@ fn urdf_errors_name_the_problem() {
     );
     let err = load_urdf_str(&prismatic, "base_link", "tool0").unwrap_err();
     assert!(err.to_string().contains("j3"), "{err}");
+    // A rotation axis with NaN is named as such, not as a zero axis.
+    let nan_axis = text.replacen(r#"<axis xyz="0 0 1"/>"#, r#"<axis xyz="0 0 NaN"/>"#, 1);
+    let err = load_urdf_str(&nan_axis, "base_link", "tool0").unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("rotation axis [0, 0, NaN] is not finite"),
+        "{err}"
+    );
 }
