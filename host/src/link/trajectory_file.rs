@@ -507,9 +507,14 @@ fn release_event(
         Some(ToleranceRecord::PerJoint(v)) => v.clone(),
     };
     dof_of(&tolerance, None, "release.tolerance_rad", dof)?;
-    if let Some(j) = tolerance.iter().position(|t| *t <= 0.0) {
+    let pi = std::f64::consts::PI;
+    if let Some(j) = tolerance
+        .iter()
+        .position(|t| !(t.is_finite() && *t > 0.0 && *t <= pi))
+    {
         return Err(TrajectoryFileError::Release(format!(
-            "tolerance_rad[{j}] must be positive"
+            "tolerance_rad[{j}] = {:?} must lie in (0, π] rad",
+            tolerance[j]
         )));
     }
     let lead_s = r.lead_s.unwrap_or(0.0);
@@ -775,6 +780,21 @@ mod tests {
                 .starts_with(&format!("knot {last} (t = 5000 s)")),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_release_tolerance_beyond_half_a_turn_or_not_positive_is_refused() {
+        for (t, shown) in [(1e300, "1e300"), (0.0, "0.0"), (4.0, "4.0")] {
+            let mut r = record();
+            r.release.as_mut().unwrap().tolerance_rad = Some(ToleranceRecord::All(t));
+            let e = r.to_stream().unwrap_err().to_string();
+            assert!(
+                e.contains(&format!(
+                    "tolerance_rad[0] = {shown} must lie in (0, π] rad"
+                )),
+                "{e}"
+            );
+        }
     }
 
     #[test]
