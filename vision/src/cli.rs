@@ -45,6 +45,16 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// Refuses a depth image without a single measurement, naming the file.
+fn has_valid_pixel(image: &DepthImage, path: &std::path::Path, what: &str) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        image.valid_count() > 0,
+        "{}: the {what} image has no valid pixel (every value is 0)",
+        path.display()
+    );
+    Ok(())
+}
+
 /// Most scenes `scenes` writes and `validate-grasps` generates in one call.
 pub const MAX_SCENES: usize = 1_000_000;
 /// Most orbiting views per pile (every view of a pile is held in memory).
@@ -266,11 +276,7 @@ impl VisionCommand {
                 image
                     .check_size(&k)
                     .with_context(|| depth.display().to_string())?;
-                anyhow::ensure!(
-                    image.valid_count() > 0,
-                    "{}: the depth image has no valid pixel (every value is 0)",
-                    depth.display()
-                );
+                has_valid_pixel(&image, &depth, "depth")?;
                 let dets = detections
                     .as_ref()
                     .map(|p| Detections::read(p, k.width, k.height))
@@ -299,11 +305,7 @@ impl VisionCommand {
                     table_img
                         .check_size(&k)
                         .with_context(|| table.display().to_string())?;
-                    anyhow::ensure!(
-                        table_img.valid_count() > 0,
-                        "{}: the table image has no valid pixel (every value is 0)",
-                        table.display()
-                    );
+                    has_valid_pixel(&table_img, &table, "table")?;
                     let cfg = ParcelConfig {
                         sigma_at_1m_m: sigma_mm_at_1m / 1000.0,
                         ..ParcelConfig::default()

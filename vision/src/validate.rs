@@ -199,8 +199,23 @@ pub struct ValidationReport {
     pub mixes: Mixes,
 }
 
+/// The ground-truth object whose origin is nearest to a grasp's position
+/// (the seed's matching heuristic).
+#[allow(non_snake_case)] // frame names follow the project convention
+pub fn nearest_annotation<'a>(
+    annotations: &'a [Annotation],
+    camera_T_grasp: &Isometry3<f64>,
+) -> Option<&'a Annotation> {
+    let gp = camera_T_grasp.translation.vector;
+    annotations.iter().min_by(|a, b| {
+        let da = (a.camera_T_object.translation.vector - gp).norm();
+        let db = (b.camera_T_object.translation.vector - gp).norm();
+        da.total_cmp(&db)
+    })
+}
+
 /// Error of an inferred grasp against one reference: (position mm, rotation degrees).
-fn errors(g: &Isometry3<f64>, r: &Isometry3<f64>) -> (f64, f64) {
+pub fn errors(g: &Isometry3<f64>, r: &Isometry3<f64>) -> (f64, f64) {
     let dp = (g.translation.vector - r.translation.vector).norm() * 1000.0;
     let da = g.rotation.angle_to(&r.rotation).to_degrees();
     (dp, da)
@@ -289,14 +304,8 @@ pub fn run(
             up_camera,
             detections: None,
         };
-        let nearest_to = |g: &crate::grasp::Grasp| {
-            let gp = g.camera_T_grasp.translation.vector;
-            view.annotations.iter().min_by(|a, b| {
-                let da = (a.camera_T_object.translation.vector - gp).norm();
-                let db = (b.camera_T_object.translation.vector - gp).norm();
-                da.total_cmp(&db)
-            })
-        };
+        let nearest_to =
+            |g: &crate::grasp::Grasp| nearest_annotation(&view.annotations, &g.camera_T_grasp);
         if !scene.objects.is_empty() {
             any_scenes += 1;
             if let Some(g) = estimate(&frame, cfg, None, 1).first().filter(|g| g.valid) {

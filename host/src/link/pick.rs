@@ -16,7 +16,7 @@ use ballista_vision::grasp::{estimate, EstimatorConfig, Frame, Grasp};
 use ballista_vision::handeye::{HandEye, PoseJson};
 use ballista_vision::scene::objects::{Bin, BottleModel, ObjectClass, Shape};
 use ballista_vision::scene::{bop, drop_pile, look_at, render_view, SceneObject, Sensor, View};
-use ballista_vision::validate::bottle_reference;
+use ballista_vision::validate::{bottle_reference, errors, nearest_annotation};
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -28,7 +28,7 @@ use crate::path::cartesian::CartesianPath;
 use crate::path::follow::{joint_path_from_poses, FollowSettings};
 use crate::robot::{JointLimits, Joints, Robot};
 use crate::timing::{solve_within_limits_at_knots, PathParametrization, Toppra};
-use crate::trajectory::{MotionSequence, Trajectory};
+use crate::trajectory::{JointState, Motion, MotionSequence, Trajectory};
 
 /// Length of the suction tool the grasp estimator checks, m.
 pub const SUCTION_TOOL_LENGTH_M: f64 = match ballista_vision::grasp::Gripper::SUCTION {
@@ -105,15 +105,8 @@ pub enum PickError {
         /// Why.
         reason: String,
     },
-    /// A straight move (approach or lift) could not be followed or timed.
-    #[error("{leg}: {reason}")]
-    Straight {
-        /// Which move.
-        leg: &'static str,
-        /// Why.
-        reason: String,
-    },
-    /// A move between the pick's poses could not be planned.
+    /// A move between the pick's poses (the jerk-limited one, or a straight
+    /// one that could not be followed or timed) could not be planned.
     #[error("{leg}: {reason}")]
     Move {
         /// Which move.
@@ -332,7 +325,7 @@ fn straight(
     to: &Isometry3<f64>,
     start_q: &Joints,
 ) -> Result<(PathParametrization, Joints), PickError> {
-    let fail = |reason: String| PickError::Straight { leg, reason };
+    let fail = |reason: String| PickError::Move { leg, reason };
     let poses = CartesianPath {
         base_T_waypoints: vec![*from, *to],
         blend_radius_m: 0.0,
@@ -354,8 +347,7 @@ fn straight(
         .map_err(|e| fail(e.to_string()))?
         .solution
         .parametrization;
-    let mut end = crate::trajectory::JointState::default();
-    use crate::trajectory::Motion;
+    let mut end = JointState::default();
     motion.sample_into(motion.duration_s(), &mut end);
     let q_end: Joints = std::array::from_fn(|j| end.q[j]);
     Ok((motion, q_end))
@@ -365,22 +357,13 @@ fn straight(
 /// grasp on the nearest bottle of the ground truth.
 fn reference_errors(s: &Sighting) -> (f64, f64) {
     let g = &s.grasp.camera_T_grasp;
-    let nearest = s.view.annotations.iter().min_by(|a, b| {
-        let da = (a.camera_T_object.translation.vector - g.translation.vector).norm();
-        let db = (b.camera_T_object.translation.vector - g.translation.vector).norm();
-        da.total_cmp(&db)
-    });
-    let Some(a) = nearest else {
+    let Some(a) = nearest_annotation(&s.view.annotations, g) else {
         return (f64::NAN, f64::NAN);
     };
     let Shape::Bottle(b) = s.objects[a.object_index].shape else {
         return (f64::NAN, f64::NAN);
     };
-    let r = bottle_reference(&a.camera_T_object, g, b.body_radius_m);
-    (
-        (g.translation.vector - r.translation.vector).norm() * 1e3,
-        g.rotation.angle_to(&r.rotation).to_degrees(),
-    )
+    errors(g, &bottle_reference(&a.camera_T_object, g, b.body_radius_m))
 }
 
 /// `first` then `second`, which starts at rest where `first` ends: one
