@@ -28,12 +28,14 @@ use ballista_shared::MAX_FRAME_LEN;
 const TICKS: u64 = 4000;
 const HOME: [f32; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
 
-/// 255 segments of 20 ms: a slow sinusoidal sweep on all six joints.
+/// 255 segments of 20 ms: a slow sinusoidal sweep on all six joints, from
+/// rest at HOME to rest 0.5 rad further at 5.1 s (within every limit, also
+/// between the knots).
 fn knots() -> Vec<Knot> {
     (0..256u32)
         .map(|k| {
             let t = k as f32 * 0.02;
-            let w = 0.5f32;
+            let w = std::f32::consts::PI / 10.2;
             let last = k == 255;
             let q: Vec<f32> = HOME
                 .iter()

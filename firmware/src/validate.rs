@@ -1,10 +1,11 @@
 //! Validation of knots at ingestion: finite numbers, strictly increasing
 //! times from 0, DoF and fields matching the interpolation, per-joint
-//! position, velocity and acceleration limits at the knot, and position and
-//! velocity along the segment that ends at it. A refusal names the knot,
-//! the joint, the value and the limit.
+//! position, velocity and acceleration limits at the knot, and position,
+//! velocity and acceleration along the segment that ends at it. A refusal
+//! names the knot, the joint, the value and the limit.
 
 use ballista_shared::error::{ErrorCode, Reject};
+use ballista_shared::segment::{segment_acceleration_bound, segment_peak_acceleration, SegmentEnd};
 use ballista_shared::units::{Interpolation, JointLimit, Knot};
 
 use crate::buffer::StoredKnot;
@@ -158,8 +159,10 @@ pub(crate) fn check_knot(
 
 /// Samples the cubic or quintic segment from `p` to `knot` at
 /// [`SEGMENT_CHECK_POINTS`] interior points: positions must stay within the
-/// limits, speeds within them plus [`SEGMENT_VELOCITY_TOLERANCE`]. (Knots
-/// that each respect the limits can still ask for a jump between them.)
+/// limits, speeds within them plus [`SEGMENT_VELOCITY_TOLERANCE`]. Then the
+/// segment's exact peak acceleration must stay within
+/// [`segment_acceleration_bound`]. (Knots that each respect the limits can
+/// still ask for a jump between them.)
 fn check_segment(
     rules: &KnotRules<'_>,
     index: u32,
@@ -202,6 +205,29 @@ fn check_segment(
                     limit.velocity_max_rad_s,
                 ));
             }
+        }
+    }
+    let ends = k0.q.iter().zip(&k0.qd).zip(&k0.qdd);
+    let ends = ends.zip(k1.q.iter().zip(&k1.qd).zip(&k1.qdd));
+    for (j, (limit, (((&q0, &v0), &a0), ((&q1, &v1), &a1)))) in
+        rules.limits.iter().zip(ends).enumerate().take(rules.dof)
+    {
+        let end = |q_rad, qd_rad_s, qdd_rad_s2| SegmentEnd {
+            q_rad,
+            qd_rad_s,
+            qdd_rad_s2,
+        };
+        let peak =
+            segment_peak_acceleration(rules.interpolation, dt_s, end(q0, v0, a0), end(q1, v1, a1));
+        let bound = segment_acceleration_bound(limit.acceleration_max_rad_s2, dt_s, q0, q1);
+        if peak.is_nan() || peak > bound {
+            return Err(Reject::at(
+                ErrorCode::AccelerationLimit,
+                index,
+                j as u8,
+                peak,
+                limit.acceleration_max_rad_s2,
+            ));
         }
     }
     Ok(())

@@ -296,6 +296,33 @@ fn a_jump_between_knots_that_each_respect_the_limits_is_refused() {
 }
 
 #[test]
+fn an_acceleration_between_knots_beyond_the_limit_is_refused() {
+    for interpolation in [Interpolation::Cubic, Interpolation::Quintic] {
+        let mut knots = sampled(min_jerk([0.1; 6], 0.5), 500_000, 50_000, interpolation);
+        // 20 mrad off the path at knot 4: the segment into it stays below
+        // 1.2 rad/s (limit π) but needs ≈ 46 rad/s² (limit 8) on the way.
+        knots[4].q_rad[0] += 0.02;
+        let r = reject_code(&knots, interpolation);
+        assert_eq!(
+            (r.code, r.knot, r.joint),
+            (ErrorCode::AccelerationLimit, Some(4), Some(0)),
+            "{interpolation:?}"
+        );
+        let config = ControllerConfig::ur5e_default();
+        assert_eq!(r.limit, config.limits[0].acceleration_max_rad_s2);
+        assert!(r.value > 4.0 * r.limit, "{r:?}");
+        // 0.1 mrad off is within the limit and accepted.
+        let mut near = sampled(min_jerk([0.1; 6], 0.5), 500_000, 50_000, interpolation);
+        near[4].q_rad[0] += 1e-4;
+        let (mut exec, _) = idle_executor();
+        assert_eq!(
+            send(&mut exec, header(9, interpolation), &near, 2000),
+            Ok(())
+        );
+    }
+}
+
+#[test]
 fn non_finite_values_non_monotonic_times_and_wrong_dof_are_refused() {
     let mut knots = good_knots();
     knots[3].qd_rad_s[2] = f32::NAN;
@@ -493,10 +520,11 @@ fn a_replacement_takes_over_at_its_time_after_a_continuity_check() {
         step(&mut exec, &mut plant, 1000 + k * PERIOD_US);
     }
     // Replacement joining at path time 500 ms: it continues from the first
-    // trajectory's state there and returns to HOME over 0.6 s.
+    // trajectory's state there and returns to HOME over 1.2 s (one cubic
+    // segment, within the acceleration limits).
     let at = f(0.5);
     let g = move |t: f64| -> [[f64; 3]; 6] {
-        let d = 0.6;
+        let d = 1.2;
         let tau = (t / d).clamp(0.0, 1.0);
         // Cubic Hermite from (q, v) to (HOME, 0): evaluated in closed form.
         std::array::from_fn(|j| {
@@ -514,7 +542,7 @@ fn a_replacement_takes_over_at_its_time_after_a_continuity_check() {
             ]
         })
     };
-    let replacement = sampled(g, 600_000, 600_000, Interpolation::Cubic);
+    let replacement = sampled(g, 1_200_000, 1_200_000, Interpolation::Cubic);
     let mut h = header(11, Interpolation::Cubic);
     h.replace_at_us = Some(500_000);
     // A discontinuous replacement is refused and the first one runs on.
@@ -525,7 +553,7 @@ fn a_replacement_takes_over_at_its_time_after_a_continuity_check() {
     assert_eq!(exec.phase(), Phase::Running);
     send(&mut exec, h, &replacement, 101_000).unwrap();
     let mut switched = false;
-    for k in 100..1400u64 {
+    for k in 100..2000u64 {
         let now = 1000 + k * PERIOD_US;
         let sp = step(&mut exec, &mut plant, now);
         let path = (now - 1000) as f64 * 1e-6;

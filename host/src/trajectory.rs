@@ -203,30 +203,44 @@ pub fn sample_knots(motion: &dyn Motion, rate_hz: f64) -> Vec<Knot> {
     sample_knots_with(motion, rate_hz, &[])
 }
 
-/// Knots at `rate_hz` plus one exactly at each of `extra_t_s` (e.g. the
-/// release, so the executor holds the release state on a knot). Knots
-/// closer than 1 µs to a previous one are dropped.
+/// `t_s` rounded to the whole microsecond, the wire's time unit (in
+/// seconds).
+pub fn whole_us_s(t_s: f64) -> f64 {
+    (t_s * 1e6).round() * 1e-6
+}
+
+/// Knots at `rate_hz` plus one at each of `extra_t_s` (e.g. the release,
+/// so the executor holds the release state on a knot).
+///
+/// Every knot is sampled at a whole microsecond, the wire's time unit, so
+/// that a knot's state belongs to the time it is sent with: a state sampled
+/// 0.3 µs away from its wire time is off by `v · 0.3 µs` in position, which
+/// the executor's quintic over a short segment turns into several rad/s² of
+/// acceleration. A time that rounds onto an earlier knot's is dropped; the
+/// last knot is the end of the motion.
 pub fn sample_knots_with(motion: &dyn Motion, rate_hz: f64, extra_t_s: &[f64]) -> Vec<Knot> {
     let duration = motion.duration_s();
     let dt = 1.0 / rate_hz;
     let n = (duration / dt).ceil().max(1.0) as usize;
-    let mut times: Vec<f64> = (0..n).map(|k| k as f64 * dt).collect();
-    times.push(duration);
-    times.extend(extra_t_s.iter().filter(|t| **t > 0.0 && **t < duration));
+    let whole_us = whole_us_s;
+    let end = whole_us(duration);
+    let mut times: Vec<f64> = (0..n).map(|k| whole_us(k as f64 * dt)).collect();
+    times.extend(
+        extra_t_s
+            .iter()
+            .filter(|t| **t > 0.0 && **t < duration)
+            .map(|t| whole_us(*t)),
+    );
+    times.retain(|t| *t < end);
+    times.push(end);
     times.sort_by(f64::total_cmp);
+    times.dedup();
     let mut state = JointState::default();
     let mut knots: Vec<Knot> = Vec::with_capacity(times.len());
     for t in times {
-        if let Some(last) = knots.last() {
-            if t - last.t_s < 1e-6 {
-                if t == duration {
-                    knots.pop(); // keep the exact end
-                } else {
-                    continue;
-                }
-            }
-        }
-        motion.sample_into(t, &mut state);
+        // The last knot carries the motion's end state (at rest), at the
+        // end rounded to the µs (< 0.5 µs away).
+        motion.sample_into(if t == end { duration } else { t }, &mut state);
         knots.push(Knot {
             t_s: t,
             q: state.q.clone(),
@@ -349,19 +363,24 @@ pub enum KnotConversionError {
 
 impl Trajectory {
     /// Builds a trajectory from a motion sampled at `rate_hz`.
+    /// Its duration is the last knot's time: the motion's, rounded to the
+    /// whole µs.
     pub fn from_motion(motion: &dyn Motion, rate_hz: f64) -> Trajectory {
+        let knots = sample_knots(motion, rate_hz);
         Trajectory {
-            duration_s: motion.duration_s(),
-            knots: sample_knots(motion, rate_hz),
+            duration_s: knots.last().map_or(0.0, |k| k.t_s),
+            knots,
             release: None,
         }
     }
 
-    /// A throw: knots at `rate_hz` plus one exactly at the release.
+    /// A throw: knots at `rate_hz` plus one at the release (rounded to the
+    /// whole µs, as the wire sends its time).
     pub fn with_release(motion: &dyn Motion, rate_hz: f64, release: ReleaseEvent) -> Trajectory {
+        let knots = sample_knots_with(motion, rate_hz, &[release.t_s]);
         Trajectory {
-            duration_s: motion.duration_s(),
-            knots: sample_knots_with(motion, rate_hz, &[release.t_s]),
+            duration_s: knots.last().map_or(0.0, |k| k.t_s),
+            knots,
             release: Some(release),
         }
     }

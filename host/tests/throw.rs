@@ -76,7 +76,9 @@ fn planned_throw_lands_on_target_within_limits_and_releases_on_the_trajectory() 
         assert!((first.q[j] - HOME[j]).abs() < 1e-9);
         assert!(last.qd[j].abs() < 1e-9);
     }
-    assert!((last.t_s - t_end).abs() < 1e-12);
+    // The end on its whole µs, as the wire sends it.
+    assert!((last.t_s - t_end).abs() <= 0.5e-6);
+    assert!((t_r * 1e6 - (t_r * 1e6).round()).abs() < 1e-6, "{t_r}");
     // The release state sits exactly on a knot.
     let on = plan
         .trajectory
@@ -122,6 +124,15 @@ fn unreachable_targets_and_bad_input_are_rejected_with_reasons() {
     let err = plan_throw(&robot, &HOME, &Point3::new(40.0, 0.0, 0.0), &s).unwrap_err();
     assert!(matches!(err, ThrowError::Unreachable { .. }), "{err}");
     assert!(err.to_string().contains("unreachable"));
+    // Straight above the arm, out of every arc: said as such, not as an
+    // infinite share of the speed limit.
+    let err = plan_throw(&robot, &HOME, &Point3::new(0.05, 0.0, 30.0), &s).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, ThrowError::NoRelease { .. }), "{err}");
+    assert!(
+        text.contains("unreachable") && !text.contains("inf"),
+        "{text}"
+    );
     let err = plan_throw(&robot, &HOME, &Point3::new(f64::NAN, 0.0, 0.0), &s).unwrap_err();
     assert!(matches!(err, ThrowError::BadTarget(_)));
     let err = plan_throw(&robot, &HOME[..5], &Point3::new(1.5, 0.0, 0.0), &s).unwrap_err();

@@ -11,6 +11,7 @@
 //! - [`session`]: handshake, session ownership, watchdog.
 //! - [`clock`]: controller clock offset and drift estimation.
 //! - [`stats`]: link counters.
+//! - [`segment`]: the peak acceleration of a segment between knots, and its bound.
 #![no_std]
 
 pub mod clock;
@@ -18,6 +19,7 @@ pub mod error;
 pub mod frame;
 pub mod link;
 pub mod message;
+pub mod segment;
 pub mod session;
 pub mod stats;
 pub mod units;

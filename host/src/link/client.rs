@@ -214,16 +214,23 @@ mod tests {
         })
     }
 
+    /// Joint 0 from 0 to `q_end` over 1 s along `q_end·(3τ² − 2τ³)`, in
+    /// three cubic knots (the cubic Hermite reproduces it: 6·q_end rad/s²
+    /// at the ends).
     fn trajectory(q_end: f64) -> TrajectoryRecord {
-        let knot = |t_s: f64, q: f64| KnotRecord {
+        let knot = |t_s: f64, q: f64, qd: f64| KnotRecord {
             t_s,
             q: vec![q, 0.0],
-            qd: Some(vec![0.0, 0.0]),
+            qd: Some(vec![qd, 0.0]),
             qdd: None,
         };
         TrajectoryRecord {
-            duration_s: 0.5,
-            knots: vec![knot(0.0, 0.0), knot(0.25, q_end / 2.0), knot(0.5, q_end)],
+            duration_s: 1.0,
+            knots: vec![
+                knot(0.0, 0.0, 0.0),
+                knot(0.5, q_end / 2.0, 1.5 * q_end),
+                knot(1.0, q_end, 0.0),
+            ],
             release: None,
         }
     }
@@ -280,7 +287,7 @@ mod tests {
             stream_over_pty(trajectory(7.0), StreamOptions::default()).await;
         match report.outcome {
             Some(StreamOutcome::Failed(StreamError::Limit(v))) => {
-                // 3.5 rad in 0.25 s is beyond the velocity limit before
+                // 3.5 rad in 0.5 s is beyond the velocity limit before
                 // knot 2 leaves the position limit.
                 assert_eq!(
                     (v.knot, v.joint, v.quantity),

@@ -13,6 +13,7 @@
 
 use std::path::Path;
 
+use ballista_shared::segment::{segment_acceleration_bound, segment_peak_acceleration, SegmentEnd};
 use ballista_shared::units::{joint_vector, JointLimit};
 use ballista_shared::{Interpolation, Knot, ReleaseEvent, ReleaseMode};
 use serde::{Deserialize, Serialize};
@@ -540,7 +541,10 @@ impl StreamTrajectory {
     /// Checks every knot against the controller's limits, and every step
     /// between two knots: its mean velocity, which any interpolation
     /// reaches somewhere in the step, must be within the velocity limit
-    /// (a corrupt position late in a file is found before anything moves).
+    /// (a corrupt position late in a file is found before anything moves),
+    /// and the peak acceleration of the cubic or quintic segment the
+    /// controller runs through it within the controller's bound
+    /// (`ballista_shared::segment`, the same f32 arithmetic).
     /// The first violation is returned and nothing is sent.
     pub fn check_limits(&self, limits: &[JointLimit]) -> Result<(), LimitViolation> {
         let mut previous: Option<&Knot> = None;
@@ -591,11 +595,41 @@ impl StreamTrajectory {
                         ));
                     }
                 }
+                // The segment into this knot, once the knot itself is good.
+                if let Some(p) = previous.filter(|p| k.t_us > p.t_us) {
+                    let peak = segment_peak(self.interpolation, p, k, j);
+                    let dt_s = (k.t_us - p.t_us) as f32 * 1e-6;
+                    let bound = segment_acceleration_bound(
+                        l.acceleration_max_rad_s2,
+                        dt_s,
+                        p.q_rad[j],
+                        k.q_rad[j],
+                    );
+                    if peak.is_nan() || peak > bound {
+                        return Err(violation(
+                            "acceleration between this knot and the previous one",
+                            f64::from(peak),
+                            l.acceleration_max_rad_s2,
+                        ));
+                    }
+                }
             }
             previous = Some(k);
         }
         Ok(())
     }
+}
+
+/// Peak |q̈| of joint `j` on the segment the controller interpolates from
+/// `p` to `k` (the firmware's ingestion check computes the same).
+fn segment_peak(interpolation: Interpolation, p: &Knot, k: &Knot, j: usize) -> f32 {
+    let end = |k: &Knot| SegmentEnd {
+        q_rad: k.q_rad[j],
+        qd_rad_s: k.qd_rad_s.get(j).copied().unwrap_or(0.0),
+        qdd_rad_s2: k.qdd_rad_s2.get(j).copied().unwrap_or(0.0),
+    };
+    let dt_s = k.t_us.saturating_sub(p.t_us) as f32 * 1e-6;
+    segment_peak_acceleration(interpolation, dt_s, end(p), end(k))
 }
 
 #[cfg(test)]
@@ -832,7 +866,10 @@ mod tests {
             position_max_rad: 0.15,
             // The record moves 0.1 rad per 10 ms: 10 rad/s between knots.
             velocity_max_rad_s: 10.5,
-            acceleration_max_rad_s2: 10.0,
+            // The records' knots are at rest, so each 10 ms segment
+            // accelerates hard (≈ 5,800 rad/s² for 0.1 rad): not what
+            // these tests look at.
+            acceleration_max_rad_s2: 1.0e5,
             jerk_max_rad_s3: 100.0,
         };
         let v = t.check_limits(&[limit, limit]).unwrap_err();
@@ -841,6 +878,43 @@ mod tests {
         let mut wide = limit;
         wide.position_max_rad = 1.0;
         assert!(t.check_limits(&[wide, wide]).is_ok());
+    }
+
+    #[test]
+    fn a_segment_accelerating_beyond_the_limit_is_refused_before_anything_is_sent() {
+        // Knots sampled from q = 0.5·t² (q̈ = 1 rad/s², within the limit of
+        // 2) at 10 ms; knot 3 then sits 1 mrad off: every knot and every
+        // mean speed stays legal, the segment into knot 3 needs ≈ 58 rad/s².
+        let sampled = |t: f64| KnotRecord {
+            t_s: t,
+            q: vec![0.5 * t * t, 0.0],
+            qd: Some(vec![t, 0.0]),
+            qdd: Some(vec![1.0, 0.0]),
+        };
+        let mut r = TrajectoryRecord {
+            duration_s: 0.05,
+            knots: (0..=5).map(|i| sampled(i as f64 * 0.01)).collect(),
+            release: None,
+        };
+        let limit = JointLimit {
+            position_min_rad: -1.0,
+            position_max_rad: 1.0,
+            velocity_max_rad_s: 1.0,
+            acceleration_max_rad_s2: 2.0,
+            jerk_max_rad_s3: 100.0,
+        };
+        assert!(r.to_stream().unwrap().check_limits(&[limit, limit]).is_ok());
+        r.knots[3].q[0] += 1e-3;
+        let v = r
+            .to_stream()
+            .unwrap()
+            .check_limits(&[limit, limit])
+            .unwrap_err();
+        assert_eq!(
+            (v.knot, v.joint, v.quantity),
+            (3, 0, "acceleration between this knot and the previous one")
+        );
+        assert!(v.value > 50.0 && v.limit == 2.0, "{v}");
     }
 
     #[test]
@@ -855,7 +929,10 @@ mod tests {
             position_min_rad: -1.0,
             position_max_rad: 1.0,
             velocity_max_rad_s: 10.5,
-            acceleration_max_rad_s2: 10.0,
+            // The records' knots are at rest, so each 10 ms segment
+            // accelerates hard (≈ 5,800 rad/s² for 0.1 rad): not what
+            // these tests look at.
+            acceleration_max_rad_s2: 1.0e5,
             jerk_max_rad_s3: 100.0,
         };
         let v = t.check_limits(&[limit, limit]).unwrap_err();

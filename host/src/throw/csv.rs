@@ -329,7 +329,8 @@ pub fn plan_csv_throw(
         solution.parametrization
     };
     let limit_usage = verify_limits(&motion, &robot.limits, 1000.0, 1e-6)?;
-    let t_r = motion.time_at_s(t_c - t0);
+    // On a whole µs, where the release knot goes (the wire's time unit).
+    let t_r = crate::trajectory::whole_us_s(motion.time_at_s(t_c - t0));
     if t_r < settings.lead_s {
         return Err(CsvThrowError::ReleaseTooEarly {
             t_r_s: t_r,

@@ -94,6 +94,23 @@ pub enum ThrowError {
         /// Allowed use in percent.
         allowed: f64,
     },
+    /// No candidate release state exists at all: the counts say where the
+    /// search ran out.
+    #[error(
+        "target ({:.3}, {:.3}, {:.3}) m unreachable: {}",
+        target_m[0], target_m[1], target_m[2], no_release_reason(*release_points, *arcs, *poses)
+    )]
+    NoRelease {
+        /// The target.
+        target_m: [f64; 3],
+        /// Candidate release points within the arm's reach and above the
+        /// lowest release height.
+        release_points: usize,
+        /// Of their launch angles, those with a ballistic arc to the target.
+        arcs: usize,
+        /// Of those, the tool poses the arm can take (IK solutions).
+        poses: usize,
+    },
     /// Ballistics failed.
     #[error("flight: {0}")]
     Flight(#[from] FlightError),
@@ -203,6 +220,7 @@ pub fn choose_release(
         ..settings.flight
     };
     let mut best: Option<(f64, ReleaseState, f64)> = None;
+    let (mut release_points, mut arcs, mut poses) = (0usize, 0usize, 0usize);
     for &azimuth in &settings.release_azimuths_rad {
         let psi = psi + azimuth;
         for &radius in &settings.release_radii {
@@ -212,6 +230,7 @@ pub fn choose_release(
                 {
                     continue; // beyond the arm's reach, or too low
                 }
+                release_points += 1;
                 let p = Point3::new(
                     radius * reach * psi.cos(),
                     radius * reach * psi.sin(),
@@ -227,6 +246,7 @@ pub fn choose_release(
                     let Ok((speed, dir)) = vacuum.speed_to_hit(&p, target, angle) else {
                         continue;
                     };
+                    arcs += 1;
                     // Tool along the throw, pointing away from the shoulder, or down.
                     let mut solutions = Vec::new();
                     for axis in [dir, radial, -Vector3::z()] {
@@ -240,6 +260,7 @@ pub fn choose_release(
                             solutions.extend(s);
                         }
                     }
+                    poses += solutions.len();
                     for q in solutions {
                         let Some(qd) = joint_rates_for(robot, &q, &(dir * speed)) else {
                             continue;
@@ -260,10 +281,11 @@ pub fn choose_release(
         }
     }
     let Some((mut score, mut state, angle)) = best else {
-        return Err(ThrowError::Unreachable {
+        return Err(ThrowError::NoRelease {
             target_m: [target.x, target.y, target.z],
-            best_speed_use: f64::INFINITY,
-            allowed: settings.velocity_margin * 100.0,
+            release_points,
+            arcs,
+            poses,
         });
     };
     if settings.flight.drag_per_m > 0.0 {
@@ -285,6 +307,30 @@ pub fn choose_release(
         });
     }
     Ok(state)
+}
+
+/// Why the release search found nothing, from its counts.
+fn no_release_reason(release_points: usize, arcs: usize, poses: usize) -> String {
+    if release_points == 0 {
+        "no candidate release point lies within the arm's reach above the lowest release \
+         height"
+            .to_string()
+    } else if arcs == 0 {
+        format!(
+            "no ballistic arc at the candidate launch angles reaches it from any of the \
+             {release_points} release points (too high or too far above them)"
+        )
+    } else if poses == 0 {
+        format!(
+            "{arcs} arcs reach it, but the arm cannot take the release pose of any of them \
+             (no IK solution)"
+        )
+    } else {
+        format!(
+            "the arm can take {poses} release poses, but every one is singular for the \
+             release velocity"
+        )
+    }
 }
 
 /// Plans the complete throw from rest at `start_q_rad` to land on
@@ -349,7 +395,8 @@ pub fn plan_throw(
     };
     let brake = JointMove::brake(&at_release, limits).map_err(phase("braking"))?;
     let t_w = windup.duration_s();
-    let t_r = t_w + accelerate.duration_s();
+    // On a whole µs, where the release knot goes (the wire's time unit).
+    let t_r = crate::trajectory::whole_us_s(t_w + accelerate.duration_s());
     if t_r < settings.lead_s {
         return Err(ThrowError::BadSetting(
             "gripper latency longer than the motion before release",
