@@ -33,7 +33,7 @@ use cortex_m_rt::{entry, exception};
 use embedded_alloc::LlffHeap as Heap;
 
 use crate::plant::SimPlant;
-use crate::uart::{TxQueue, Uart};
+use crate::uart::{LogQueue, TxQueue, Uart};
 
 /// Bus and SysTick clock of the MPS2 FPGA images, Hz.
 const SYSCLK_HZ: u32 = 25_000_000;
@@ -44,6 +44,9 @@ const COUNTS_PER_US: u32 = SYSCLK_HZ / 1_000_000;
 const HEAP_BYTES: usize = 20 * 1024;
 /// Bytes the link's transmit queue holds: four frames.
 const TX_QUEUE_BYTES: usize = 4 * MAX_FRAME_LEN;
+/// Text-log bytes the servo loop may queue ahead of the log UART (a release
+/// line is ≈ 80 bytes, the once-a-second bench line ≈ 110).
+const LOG_QUEUE_BYTES: usize = 512;
 /// The arm's pose at power-up, rad (a UR5e-like home).
 pub const HOME_RAD: [f32; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
 
@@ -134,6 +137,8 @@ fn main() -> ! {
     let mut frame = [0u8; MAX_FRAME_LEN];
     let tx: &'static mut TxQueue<TX_QUEUE_BYTES> =
         cortex_m::singleton!(: TxQueue<TX_QUEUE_BYTES> = TxQueue::new()).expect("taken once");
+    let logq: &'static mut LogQueue<LOG_QUEUE_BYTES> =
+        cortex_m::singleton!(: LogQueue<LOG_QUEUE_BYTES> = LogQueue::new()).expect("taken once");
     let mut rx = [0u8; 256];
     let mut last_tick = TICKS.load(Ordering::Acquire);
     // SysTick counts in u32, which wraps after 49.7 days at 1 kHz; the
@@ -195,7 +200,7 @@ fn main() -> ! {
                 let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
                 gripper::arm_release(due.min(u64::from(u32::MAX)) as u32);
                 let _ = writeln!(
-                    log,
+                    logq,
                     "release armed now_counts={now_counts} due_counts={due} target_us={at_us}"
                 );
                 release_at_us = Some(at_us);
@@ -212,9 +217,10 @@ fn main() -> ! {
             arm.step(&setpoint, period_us as f32 * 1e-6);
             if tick.is_multiple_of(1000) {
                 let _ = writeln!(
-                    log,
-                    "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={}",
-                    running.ticks, running.counts, running.max, idle.ticks, idle.counts, overruns
+                    logq,
+                    "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={} log_dropped={}",
+                    running.ticks, running.counts, running.max, idle.ticks, idle.counts, overruns,
+                    logq.dropped()
                 );
             }
         }
@@ -223,7 +229,7 @@ fn main() -> ! {
             gripper::FIRED_TICK.store(u32::MAX, Ordering::Release);
             let counts = gripper::FIRED_COUNTS.load(Ordering::Relaxed);
             let at_us = u64::from(fired) * u64::from(period_us) + u64::from(counts / COUNTS_PER_US);
-            let _ = writeln!(log, "release output switched at_us={at_us}");
+            let _ = writeln!(logq, "release output switched at_us={at_us}");
         }
         // Frames leave the session only when the queue has room for one:
         // what the UART cannot take yet stays with the session, never lost.
@@ -234,6 +240,7 @@ fn main() -> ! {
             tx.push_frame(&frame[..n]);
         }
         tx.pump(&link);
+        logq.pump(&log);
     }
 }
 

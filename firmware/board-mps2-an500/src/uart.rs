@@ -118,11 +118,56 @@ impl<const N: usize> TxQueue<N> {
     /// Moves bytes into the UART until its buffer is full or the queue is
     /// empty; at most `N` bytes per call.
     pub fn pump(&mut self, uart: &Uart) {
-        while let Some(&b) = self.bytes.front() {
-            if !uart.try_write(b) {
-                break;
-            }
-            self.bytes.pop_front();
+        pump(&mut self.bytes, uart);
+    }
+}
+
+fn pump<const N: usize>(bytes: &mut heapless::Deque<u8, N>, uart: &Uart) {
+    while let Some(&b) = bytes.front() {
+        if !uart.try_write(b) {
+            break;
         }
+        bytes.pop_front();
+    }
+}
+
+/// The text log as the servo loop writes it: `write!` queues what fits and
+/// counts the rest as dropped, never waiting for the UART; [`LogQueue::pump`]
+/// feeds the UART between ticks. (Boot and panic messages, outside the
+/// servo loop, go to the [`Uart`] directly.)
+pub struct LogQueue<const N: usize> {
+    bytes: heapless::Deque<u8, N>,
+    dropped: u32,
+}
+
+impl<const N: usize> LogQueue<N> {
+    /// An empty log queue.
+    pub const fn new() -> Self {
+        Self {
+            bytes: heapless::Deque::new(),
+            dropped: 0,
+        }
+    }
+
+    /// Bytes dropped so far because the queue was full.
+    pub fn dropped(&self) -> u32 {
+        self.dropped
+    }
+
+    /// Moves bytes into the UART until its buffer is full or the queue is
+    /// empty; at most `N` bytes per call.
+    pub fn pump(&mut self, uart: &Uart) {
+        pump(&mut self.bytes, uart);
+    }
+}
+
+impl<const N: usize> core::fmt::Write for LogQueue<N> {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        for &b in s.as_bytes() {
+            if self.bytes.push_back(b).is_err() {
+                self.dropped = self.dropped.saturating_add(1);
+            }
+        }
+        Ok(())
     }
 }
