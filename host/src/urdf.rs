@@ -85,10 +85,12 @@ pub fn load_urdf_str(text: &str, base_link: &str, tip_link: &str) -> Result<Robo
     // Editors on some systems save UTF-8 with a byte-order mark.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let model = urdf_rs::read_from_string(text).map_err(|e| {
-        UrdfError::Parse(match locate_bad_number(text) {
-            Some(where_) => format!("{where_} ({e})"),
-            None => e.to_string(),
-        })
+        UrdfError::Parse(
+            match locate_bad_number(text).or_else(|| locate_bad_xml(text)) {
+                Some(where_) => format!("{where_} ({e})"),
+                None => e.to_string(),
+            },
+        )
     })?;
     for link in [base_link, tip_link] {
         if !model.links.iter().any(|l| l.name == link) {
@@ -318,8 +320,7 @@ fn locate_bad_number(text: &str) -> Option<String> {
                 }
                 None => continue,
             };
-            let before = &text.as_bytes()[..at.min(text.len())];
-            let line = 1 + before.iter().filter(|b| **b == b'\n').count();
+            let line = line_at(text, at);
             return Some(format!(
                 "line {line}, {owner}, <{tag} {key}=\"{value}\">: {what}"
             ));
@@ -327,9 +328,84 @@ fn locate_bad_number(text: &str) -> Option<String> {
     }
 }
 
+/// The 1-based line of byte offset `at` in `text`.
+fn line_at(text: &str, at: usize) -> usize {
+    1 + text.as_bytes()[..at.min(text.len())]
+        .iter()
+        .filter(|b| **b == b'\n')
+        .count()
+}
+
+/// Where a URDF stops being well-formed XML: the line of the first syntax
+/// error (a mismatched or unclosed tag, a broken attribute), or, for a file
+/// that ends early, the element still open at its end. `None` when the XML
+/// is well-formed (the file is wrong in another way).
+fn locate_bad_xml(text: &str) -> Option<String> {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(text);
+    // Open elements and the line each opened on.
+    let mut open: Vec<(String, usize)> = Vec::new();
+    loop {
+        let at = usize::try_from(reader.buffer_position()).unwrap_or(usize::MAX);
+        match reader.read_event() {
+            Ok(Event::Start(e)) => open.push((
+                String::from_utf8_lossy(e.name().as_ref()).into_owned(),
+                line_at(text, at),
+            )),
+            Ok(Event::End(_)) => {
+                open.pop();
+            }
+            Ok(Event::Eof) => {
+                let (tag, line) = open.last()?;
+                return Some(format!(
+                    "the file ends at line {} with <{tag}> (line {line}) still open: is it \
+                     truncated?",
+                    line_at(text, text.trim_end().len())
+                ));
+            }
+            Err(e) => {
+                let at = usize::try_from(reader.error_position()).unwrap_or(usize::MAX);
+                return Some(format!("line {}: malformed XML: {e}", line_at(text, at)));
+            }
+            Ok(_) => {}
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A file cut short, or with a broken tag, is named by line.
+    #[test]
+    fn a_truncated_or_malformed_file_names_its_line() {
+        let whole = "<robot name=\"r\">\n<link name=\"base_link\"/>\n<link name=\"l1\"/>\n\
+                     <joint name=\"j1\" type=\"revolute\">\n<parent link=\"base_link\"/>\n\
+                     <child link=\"l1\"/>\n<axis xyz=\"0 0 1\"/>\n\
+                     <limit lower=\"-3\" upper=\"3\" effort=\"1\" velocity=\"1\"/>\n</joint>\n\
+                     </robot>\n";
+        // Whole, the file is read (and refused only for its one joint).
+        let e = load_urdf_str(whole, "base_link", "l1").unwrap_err();
+        assert!(matches!(e, UrdfError::WrongDof { found: 1, .. }), "{e}");
+        let cut = &whole[..whole.find("<axis").unwrap()];
+        let m = load_urdf_str(cut, "base_link", "l1")
+            .unwrap_err()
+            .to_string();
+        let last_line = cut.lines().count();
+        assert!(
+            m.contains(&format!("the file ends at line {last_line} with <")),
+            "{m}"
+        );
+        assert!(m.contains("truncated"), "{m}");
+        let broken = whole.replacen("</joint>", "</jiont>", 1);
+        let m = load_urdf_str(&broken, "base_link", "l1")
+            .unwrap_err()
+            .to_string();
+        let line = 1 + broken[..broken.find("</jiont>").unwrap()]
+            .matches('\n')
+            .count();
+        assert!(m.contains(&format!("line {line}: malformed XML")), "{m}");
+    }
 
     /// Parent links that form a loop (l3 ↔ l4) are refused, not walked forever.
     #[test]
