@@ -114,6 +114,7 @@ pub fn write_dataset(
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(|e| VisionError::io(&partial, e))?;
     }
+    remove_abandoned_partials(&parent, &name.to_string_lossy());
     mkdir(&partial)?;
     let finish = write(&partial).and_then(|()| {
         if exists {
@@ -126,6 +127,34 @@ pub fn write_dataset(
         let _ = std::fs::remove_dir_all(&partial);
     }
     finish
+}
+
+/// Removes the `.NAME.partial-PID` folders in `parent` left by runs killed
+/// from outside: those whose process no longer exists. Liveness is read from
+/// `/proc`; where there is none, nothing is removed (a folder that might
+/// belong to a running process is never touched). Best effort: a folder
+/// that cannot be removed stays.
+fn remove_abandoned_partials(parent: &Path, name: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    let prefix = format!(".{name}.partial-");
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let Some(pid) = file_name
+            .to_str()
+            .and_then(|f| f.strip_prefix(&prefix))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// Writes the data-set level files (camera.json, models_info.json).
@@ -316,6 +345,33 @@ mod tests {
         write_dataset(&out, |dir| write_json(&dir.join("camera.json"), &json!({}))).unwrap();
         assert_eq!(listing(&root), ["set"]);
         assert_eq!(listing(&out), ["camera.json"]);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_partial_folder_of_a_killed_run_is_removed_and_a_live_runs_kept() {
+        let root = fresh("abandoned");
+        let out = root.join("set");
+        // Beyond Linux's largest PID: no such process. PID 1 always runs.
+        let dead = root.join(".set.partial-4194305");
+        let live = root.join(".set.partial-1");
+        let other = root.join(".other.partial-4194305");
+        for d in [&dead, &live, &other] {
+            std::fs::create_dir(d).unwrap();
+            std::fs::write(d.join("scene_gt.json"), b"{}").unwrap();
+        }
+        write_dataset(&out, |dir| write_json(&dir.join("camera.json"), &json!({}))).unwrap();
+        let expected: &[&str] = if Path::new("/proc/self").exists() {
+            &[".other.partial-4194305", ".set.partial-1", "set"]
+        } else {
+            &[
+                ".other.partial-4194305",
+                ".set.partial-1",
+                ".set.partial-4194305",
+                "set",
+            ]
+        };
+        assert_eq!(listing(&root), expected);
         std::fs::remove_dir_all(&root).unwrap();
     }
 
