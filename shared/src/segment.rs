@@ -140,9 +140,9 @@ mod tests {
         let c4 = (-30.0 * h + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t * t)
             / (2.0 * t.powi(4));
         let c5 = (12.0 * h - 6.0 * (v1 + v0) * t + (a1 - a0) * t * t) / (2.0 * t.powi(5));
-        (0..=100_000)
+        (0..=20_000)
             .map(|i| {
-                let tau = t * i as f64 / 100_000.0;
+                let tau = t * i as f64 / 20_000.0;
                 (a0 + 6.0 * c3 * tau + 12.0 * c4 * tau * tau + 20.0 * c5 * tau.powi(3)).abs()
             })
             .fold(0.0, f64::max)
@@ -229,6 +229,30 @@ mod tests {
         // |q̈| peaks at 6 at t = 1 (q = 1.8 rad there: 1.3 rad/s² of rounding).
         let rounding = segment_acceleration_bound(0.0, 1e-3, 1.8, 1.8);
         assert!((worst - 6.0).abs() <= rounding, "{worst}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Any segment: the closed form agrees with the dense f64
+        /// evaluation, within what f32 inputs and arithmetic can resolve.
+        #[test]
+        fn the_peak_matches_a_dense_evaluation_for_any_segment(
+            q in proptest::array::uniform2(-6.0f32..6.0), v in proptest::array::uniform2(-3.0f32..3.0),
+            a in proptest::array::uniform2(-20.0f32..20.0), t_us in 500u32..2_000_000,
+        ) {
+            let t = t_us as f32 * 1e-6;
+            let (k0, k1) = (end(q[0], v[0], a[0]), end(q[1], v[1], a[1]));
+            let ours = segment_peak_acceleration(Interpolation::Quintic, t, k0, k1) as f64;
+            let dense = dense_peak(t as f64, k0, k1);
+            // f32 rounding of the coefficients: relative to the terms that
+            // make them up, ∝ (|q| + |v|·T + |a|·T²) / T².
+            let t = t as f64;
+            let scale = (q[0].abs().max(q[1].abs()) as f64 + (v[0].abs() + v[1].abs()) as f64 * t
+                + (a[0].abs() + a[1].abs()) as f64 * t * t) / (t * t);
+            let allowed = 1e-3 * dense + 2e-5 * scale + 1e-3;
+            proptest::prop_assert!((ours - dense).abs() <= allowed, "{} vs {} (allowed {})", ours, dense, allowed);
+        }
     }
 
     #[test]
