@@ -143,7 +143,9 @@ pub enum VisionCommand {
         #[arg(long, default_value_t = 960)]
         width: u32,
         /// How the piles mix bottles and cans: random (a random bottle share
-        /// per pile) or even (each object a bottle or a can with even odds).
+        /// per pile, 1..=N objects), even (each object a bottle or a can
+        /// with even odds, 1..=N objects) or full (a random share, N
+        /// objects in every pile).
         #[arg(long, default_value = "random")]
         mixes: validate::Mixes,
         /// Print JSON instead of the table.

@@ -43,6 +43,9 @@ pub enum Mixes {
     RandomShare,
     /// Each object a bottle or a can with even odds ([`Preset::EvenMix`]).
     EvenOdds,
+    /// A random bottle share, and every pile holds the preset's maximum
+    /// ([`Preset::FullMix`]).
+    FullPiles,
 }
 
 impl Mixes {
@@ -51,6 +54,9 @@ impl Mixes {
         match self {
             Self::RandomShare => Preset::Mix { max_objects },
             Self::EvenOdds => Preset::EvenMix { max_objects },
+            Self::FullPiles => Preset::FullMix {
+                objects: max_objects,
+            },
         }
     }
 }
@@ -58,12 +64,13 @@ impl Mixes {
 impl std::str::FromStr for Mixes {
     type Err = String;
 
-    /// `random` or `even`.
+    /// `random`, `even` or `full`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "random" => Ok(Self::RandomShare),
             "even" => Ok(Self::EvenOdds),
-            _ => Err(format!("`{s}`: expected random or even")),
+            "full" => Ok(Self::FullPiles),
+            _ => Err(format!("`{s}`: expected random, even or full")),
         }
     }
 }
@@ -451,6 +458,9 @@ pub fn format_table(r: &ValidationReport) -> String {
     s.push_str(match r.mixes {
         Mixes::RandomShare => "mixes: a random bottle share per pile\n",
         Mixes::EvenOdds => "mixes: each object a bottle or a can with even odds\n",
+        Mixes::FullPiles => {
+            "mixes: a random bottle share per pile, every pile the preset's maximum\n"
+        }
     });
     s
 }

@@ -40,6 +40,14 @@ pub enum Preset {
         /// Upper bound on the object count.
         max_objects: usize,
     },
+    /// Exactly `objects` objects in the bin, a random bottle/can mix: the
+    /// reading of the seed's presets in which "at most N" bounds the pile
+    /// rather than draws its size, as the seed's Table 3.2 counts 1000
+    /// scenes for each class (every pile held both).
+    FullMix {
+        /// The object count.
+        objects: usize,
+    },
     /// Exactly `count` parcels of random sizes dropped on the table.
     Parcels {
         /// Parcel count.
@@ -50,8 +58,8 @@ pub enum Preset {
 impl std::str::FromStr for Preset {
     type Err = VisionError;
 
-    /// `mix10`, `mix20`, `mix50`, `mix100` (any number), `evenmixN` or
-    /// `parcelsN`.
+    /// `mix10`, `mix20`, `mix50`, `mix100` (any number), `evenmixN`,
+    /// `fullmixN` or `parcelsN`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let bad = |reason: &str| VisionError::SceneParameter {
             name: "preset".into(),
@@ -61,10 +69,12 @@ impl std::str::FromStr for Preset {
             ("mix", n)
         } else if let Some(n) = s.strip_prefix("evenmix") {
             ("evenmix", n)
+        } else if let Some(n) = s.strip_prefix("fullmix") {
+            ("fullmix", n)
         } else if let Some(n) = s.strip_prefix("parcels") {
             ("parcels", n)
         } else {
-            return Err(bad("expected mixN, evenmixN or parcelsN"));
+            return Err(bad("expected mixN, evenmixN, fullmixN or parcelsN"));
         };
         if n.is_empty() || !n.bytes().all(|b| b.is_ascii_digit()) {
             return Err(bad("the count is not a number"));
@@ -76,6 +86,7 @@ impl std::str::FromStr for Preset {
         Ok(match kind {
             "mix" => Self::Mix { max_objects: n },
             "evenmix" => Self::EvenMix { max_objects: n },
+            "fullmix" => Self::FullMix { objects: n },
             _ => Self::Parcels { count: n },
         })
     }
@@ -189,7 +200,9 @@ impl SceneConfig {
     /// A bin scene seen from straight above, as in the validation.
     pub fn bin_overhead(preset: Preset, sensor: Sensor) -> Self {
         let bin = match preset {
-            Preset::Mix { .. } | Preset::EvenMix { .. } => Some(Bin::VALIDATION),
+            Preset::Mix { .. } | Preset::EvenMix { .. } | Preset::FullMix { .. } => {
+                Some(Bin::VALIDATION)
+            }
             Preset::Parcels { .. } => None,
         };
         Self {
@@ -316,8 +329,19 @@ pub fn random_parcel(rng: &mut impl Rng) -> Shape {
 /// The objects (class and shape) a preset asks for, before dropping.
 pub fn draw_objects(preset: &Preset, rng: &mut impl Rng) -> Vec<(ObjectClass, Shape)> {
     match *preset {
-        Preset::Mix { max_objects } | Preset::EvenMix { max_objects } => {
-            let count = rng.random_range(1..=max_objects);
+        Preset::Mix { max_objects }
+        | Preset::EvenMix { max_objects }
+        | Preset::FullMix {
+            objects: max_objects,
+        } => {
+            let drawn = rng.random_range(1..=max_objects);
+            // Drawn for the full pile too, so that its first objects are
+            // those of the random-size pile of the same seed.
+            let count = if matches!(preset, Preset::FullMix { .. }) {
+                max_objects
+            } else {
+                drawn
+            };
             // Drawn for both, so the two mixes share the rest of the stream.
             let random_share: f64 = rng.random();
             let bottle_share = if matches!(preset, Preset::EvenMix { .. }) {
@@ -611,5 +635,23 @@ mod tests {
         );
         assert!("mix".parse::<Preset>().is_err());
         assert!("boxes3".parse::<Preset>().is_err());
+        assert_eq!(
+            "fullmix20".parse::<Preset>().unwrap(),
+            Preset::FullMix { objects: 20 }
+        );
+    }
+
+    #[test]
+    fn a_full_pile_holds_the_maximum_and_starts_as_the_random_size_pile() {
+        use rand::SeedableRng;
+        for seed in 0..20u64 {
+            let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut b = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let some = draw_objects(&Preset::Mix { max_objects: 20 }, &mut a);
+            let full = draw_objects(&Preset::FullMix { objects: 20 }, &mut b);
+            assert_eq!(full.len(), 20);
+            let classes = |v: &[(ObjectClass, Shape)]| v.iter().map(|o| o.0).collect::<Vec<_>>();
+            assert_eq!(classes(&full[..some.len()]), classes(&some), "seed {seed}");
+        }
     }
 }
