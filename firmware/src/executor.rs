@@ -515,12 +515,7 @@ impl Executor {
             if self.buffer.push(stored) {
                 track.in_buffer += 1;
                 track.received = track.received.saturating_add(1);
-                track.last = Some(Previous {
-                    t_us: stored.t_us,
-                    q: stored.q,
-                    qd: stored.qd,
-                    qdd: stored.qdd,
-                });
+                track.last = Some(Previous::of(&stored));
             }
         }
         match which {
@@ -577,12 +572,7 @@ impl Executor {
                 track.interpolation.has_velocity(),
                 track.interpolation.has_acceleration(),
             );
-            previous = Some(Previous {
-                t_us: stored.t_us,
-                q: stored.q,
-                qd: stored.qd,
-                qdd: stored.qdd,
-            });
+            previous = Some(Previous::of(&stored));
         }
         Ok(())
     }

@@ -4,7 +4,8 @@
 //! - [`config`]: what the controller is (DoF, servo period, limits) and the
 //!   executor's tolerances and timeouts.
 //! - [`setpoint`]: a tick's input ([`Measured`]) and output ([`Setpoint`]).
-//! - `buffer`: the fixed knot ring; `validate`: knot checks at ingestion.
+//! - `buffer`: the fixed knot ring; `validate`: knot checks at ingestion
+//!   ([`KnotValidator`] runs them outside an executor, for the host).
 //! - `interpolate`: quintic, cubic and linear Hermite segments.
 //! - `scaling`: the slewed speed scale and its integer clock.
 //! - `release`: the throw release trigger (timed, sub-tick; or tolerance).
@@ -42,6 +43,7 @@ pub use config::{ConfigError, ControllerConfig, KNOT_CAPACITY};
 pub use controller::Controller;
 pub use executor::{Executor, ExecutorStats};
 pub use setpoint::{Measured, Setpoint};
+pub use validate::KnotValidator;
 
 /// Re-exported so the simulator and the boards name the same types.
 pub use ballista_shared::units::{GripperState, JointLimit, JointLimits, JointVector};

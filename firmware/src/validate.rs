@@ -46,6 +46,59 @@ pub(crate) struct Previous {
     pub qdd: [f32; ballista_shared::units::MAX_JOINTS],
 }
 
+impl Previous {
+    /// The knot as the buffer keeps it.
+    pub(crate) fn of(stored: &StoredKnot) -> Self {
+        Previous {
+            t_us: stored.t_us,
+            q: stored.q,
+            qd: stored.qd,
+            qdd: stored.qdd,
+        }
+    }
+}
+
+/// The controller's knot checks ([`check_knot`]: each knot's values, and
+/// the segment into it) run one knot after another outside an executor. The
+/// host runs it over a whole trajectory before streaming, so it refuses
+/// exactly what the controller would refuse once the arm is moving. It does
+/// not check the first knot against the arm's position (that needs the
+/// controller's state).
+pub struct KnotValidator<'a> {
+    rules: KnotRules<'a>,
+    previous: Option<Previous>,
+    index: u32,
+}
+
+impl<'a> KnotValidator<'a> {
+    /// A validator for `dof` joints under `limits` (one per joint).
+    pub fn new(dof: usize, limits: &'a [JointLimit], interpolation: Interpolation) -> Self {
+        KnotValidator {
+            rules: KnotRules {
+                dof,
+                limits,
+                interpolation,
+            },
+            previous: None,
+            index: 0,
+        }
+    }
+
+    /// Checks the next knot (the first must be at t = 0); on success it
+    /// becomes the previous knot of the next call.
+    pub fn check(&mut self, knot: &Knot) -> Result<(), Reject> {
+        check_knot(&self.rules, self.index, knot, self.previous.as_ref())?;
+        let stored = StoredKnot::from_knot(
+            knot,
+            self.rules.interpolation.has_velocity(),
+            self.rules.interpolation.has_acceleration(),
+        );
+        self.previous = Some(Previous::of(&stored));
+        self.index = self.index.saturating_add(1);
+        Ok(())
+    }
+}
+
 /// Checks knot number `index` given the previous accepted knot.
 pub(crate) fn check_knot(
     rules: &KnotRules<'_>,

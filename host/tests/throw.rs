@@ -77,7 +77,8 @@ fn planned_throw_lands_on_target_within_limits_and_releases_on_the_trajectory() 
         assert!(last.qd[j].abs() < 1e-9);
     }
     // The end on its whole µs, as the wire sends it.
-    assert!((last.t_s - t_end).abs() <= 0.5e-6);
+    assert_eq!(last.t_s, t_end);
+    assert_eq!(plan.trajectory.duration_s, t_end);
     assert!((t_r * 1e6 - (t_r * 1e6).round()).abs() < 1e-6, "{t_r}");
     // The release state sits exactly on a knot.
     let on = plan

@@ -13,8 +13,9 @@
 
 use std::path::Path;
 
-use ballista_shared::segment::{segment_acceleration_bound, segment_peak_acceleration, SegmentEnd};
+use ballista_firmware::KnotValidator;
 use ballista_shared::units::{joint_vector, JointLimit};
+use ballista_shared::ErrorCode;
 use ballista_shared::{Interpolation, Knot, ReleaseEvent, ReleaseMode};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -541,13 +542,16 @@ impl StreamTrajectory {
     /// Checks every knot against the controller's limits, and every step
     /// between two knots: its mean velocity, which any interpolation
     /// reaches somewhere in the step, must be within the velocity limit
-    /// (a corrupt position late in a file is found before anything moves),
-    /// and the peak acceleration of the cubic or quintic segment the
-    /// controller runs through it within the controller's bound
-    /// (`ballista_shared::segment`, the same f32 arithmetic).
+    /// (a corrupt position late in a file is found before anything moves).
+    /// Then it runs the controller's own knot checks
+    /// ([`ballista_firmware::KnotValidator`]), so the segments between the
+    /// knots are held to the controller's bounds (positions and speeds at 7
+    /// points, the exact peak acceleration) in the same f32 arithmetic:
+    /// nothing the controller would refuse mid-stream is sent.
     /// The first violation is returned and nothing is sent.
     pub fn check_limits(&self, limits: &[JointLimit]) -> Result<(), LimitViolation> {
         let mut previous: Option<&Knot> = None;
+        let mut controller = KnotValidator::new(self.dof, limits, self.interpolation);
         for (i, k) in self.knots.iter().enumerate() {
             let t_s = f64::from(k.t_us) * 1e-6;
             for (j, l) in limits.iter().enumerate().take(self.dof) {
@@ -595,41 +599,31 @@ impl StreamTrajectory {
                         ));
                     }
                 }
-                // The segment into this knot, once the knot itself is good.
-                if let Some(p) = previous.filter(|p| k.t_us > p.t_us) {
-                    let peak = segment_peak(self.interpolation, p, k, j);
-                    let dt_s = (k.t_us - p.t_us) as f32 * 1e-6;
-                    let bound = segment_acceleration_bound(
-                        l.acceleration_max_rad_s2,
-                        dt_s,
-                        p.q_rad[j],
-                        k.q_rad[j],
-                    );
-                    if peak.is_nan() || peak > bound {
-                        return Err(violation(
-                            "acceleration between this knot and the previous one",
-                            f64::from(peak),
-                            l.acceleration_max_rad_s2,
-                        ));
-                    }
-                }
             }
             previous = Some(k);
+            // Then the controller's own checks, the segment into this knot
+            // included (the knot's own values passed above).
+            if let Err(r) = controller.check(k) {
+                let quantity = match r.code {
+                    ErrorCode::PositionLimit => "position between this knot and the previous one",
+                    ErrorCode::VelocityLimit => "velocity between this knot and the previous one",
+                    ErrorCode::AccelerationLimit => {
+                        "acceleration between this knot and the previous one"
+                    }
+                    _ => "the controller's knot check",
+                };
+                return Err(LimitViolation {
+                    knot: i,
+                    t_s: f64::from(k.t_us) * 1e-6,
+                    joint: r.joint.map_or(0, usize::from),
+                    quantity,
+                    value: f64::from(r.value),
+                    limit: f64::from(r.limit),
+                });
+            }
         }
         Ok(())
     }
-}
-
-/// Peak |q̈| of joint `j` on the segment the controller interpolates from
-/// `p` to `k` (the firmware's ingestion check computes the same).
-fn segment_peak(interpolation: Interpolation, p: &Knot, k: &Knot, j: usize) -> f32 {
-    let end = |k: &Knot| SegmentEnd {
-        q_rad: k.q_rad[j],
-        qd_rad_s: k.qd_rad_s.get(j).copied().unwrap_or(0.0),
-        qdd_rad_s2: k.qdd_rad_s2.get(j).copied().unwrap_or(0.0),
-    };
-    let dt_s = k.t_us.saturating_sub(p.t_us) as f32 * 1e-6;
-    segment_peak_acceleration(interpolation, dt_s, end(p), end(k))
 }
 
 #[cfg(test)]
@@ -864,8 +858,9 @@ mod tests {
         let limit = JointLimit {
             position_min_rad: -1.0,
             position_max_rad: 0.15,
-            // The record moves 0.1 rad per 10 ms: 10 rad/s between knots.
-            velocity_max_rad_s: 10.5,
+            // The record moves 0.1 rad per 10 ms between knots at rest:
+            // 10 rad/s on average, 18.75 rad/s in each segment's middle.
+            velocity_max_rad_s: 20.0,
             // The records' knots are at rest, so each 10 ms segment
             // accelerates hard (≈ 5,800 rad/s² for 0.1 rad): not what
             // these tests look at.
@@ -878,6 +873,14 @@ mod tests {
         let mut wide = limit;
         wide.position_max_rad = 1.0;
         assert!(t.check_limits(&[wide, wide]).is_ok());
+    }
+
+    /// What the two-joint check refuses in `r`, both joints under `limit`.
+    fn refusal(r: &TrajectoryRecord, limit: JointLimit) -> LimitViolation {
+        r.to_stream()
+            .unwrap()
+            .check_limits(&[limit, limit])
+            .unwrap_err()
     }
 
     #[test]
@@ -905,16 +908,45 @@ mod tests {
         };
         assert!(r.to_stream().unwrap().check_limits(&[limit, limit]).is_ok());
         r.knots[3].q[0] += 1e-3;
-        let v = r
-            .to_stream()
-            .unwrap()
-            .check_limits(&[limit, limit])
-            .unwrap_err();
+        let v = refusal(&r, limit);
         assert_eq!(
             (v.knot, v.joint, v.quantity),
             (3, 0, "acceleration between this knot and the previous one")
         );
         assert!(v.value > 50.0 && v.limit == 2.0, "{v}");
+    }
+
+    #[test]
+    fn a_segment_faster_than_the_limit_inside_is_refused_though_its_mean_speed_is_within() {
+        // Rest-to-rest quintic segments of 0.1 rad in 0.1 s: 1 rad/s on
+        // average, 1.875 rad/s at the middle (limit 1.5, the controller
+        // allows 1.575 there).
+        let at_rest = |t_s: f64, q0: f64| KnotRecord {
+            t_s,
+            q: vec![q0, 0.0],
+            qd: Some(vec![0.0, 0.0]),
+            qdd: Some(vec![0.0, 0.0]),
+        };
+        let r = TrajectoryRecord {
+            duration_s: 0.2,
+            knots: vec![at_rest(0.0, 0.0), at_rest(0.1, 0.1), at_rest(0.2, 0.2)],
+            release: None,
+        };
+        let mut limit = JointLimit {
+            position_min_rad: -1.0,
+            position_max_rad: 1.0,
+            velocity_max_rad_s: 1.5,
+            acceleration_max_rad_s2: 100.0,
+            jerk_max_rad_s3: 1000.0,
+        };
+        let v = refusal(&r, limit);
+        assert_eq!(
+            (v.knot, v.joint, v.quantity),
+            (1, 0, "velocity between this knot and the previous one")
+        );
+        assert!(v.value > 1.575 && v.value <= 1.875 && v.limit == 1.5, "{v}");
+        limit.velocity_max_rad_s = 1.9;
+        assert!(r.to_stream().unwrap().check_limits(&[limit, limit]).is_ok());
     }
 
     #[test]
@@ -928,7 +960,8 @@ mod tests {
         let limit = JointLimit {
             position_min_rad: -1.0,
             position_max_rad: 1.0,
-            velocity_max_rad_s: 10.5,
+            // 18.75 rad/s in the middle of the record's segments.
+            velocity_max_rad_s: 20.0,
             // The records' knots are at rest, so each 10 ms segment
             // accelerates hard (≈ 5,800 rad/s² for 0.1 rad): not what
             // these tests look at.
@@ -944,8 +977,12 @@ mod tests {
         // A step at exactly the limit (f32 positions) passes.
         let mut exact = limit;
         exact.velocity_max_rad_s = 1.05;
+        let moving = |t_s: f64, q0: f64| KnotRecord {
+            qd: Some(vec![1.05, 0.0]),
+            ..knot(t_s, q0)
+        };
         let slow = TrajectoryRecord {
-            knots: vec![knot(0.0, 0.3), knot(0.01, 0.3 + 0.0105)],
+            knots: vec![moving(0.0, 0.3), moving(0.01, 0.3 + 0.0105)],
             duration_s: 0.01,
             release: None,
         }

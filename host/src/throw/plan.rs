@@ -424,7 +424,8 @@ pub fn plan_throw(
     };
     let trajectory = Trajectory::with_release(&motion, settings.knot_rate_hz, release_event);
     Ok(ThrowPlan {
-        phases_s: [t_w, t_r, motion.duration_s()],
+        // The end as the trajectory has it: on its whole µs.
+        phases_s: [t_w, t_r, trajectory.duration_s],
         trajectory,
         release_state: ReleaseState {
             q_rad: q,
