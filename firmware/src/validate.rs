@@ -58,8 +58,9 @@ impl Previous {
     }
 }
 
-/// The controller's knot checks ([`check_knot`]: each knot's values, and
-/// the segment into it) run one knot after another outside an executor. The
+/// The controller's knot checks (each knot's values, and the segment into
+/// it; the table in docs/executor.md) run one knot after another outside an
+/// executor. The
 /// host runs it over a whole trajectory before streaming, so it refuses
 /// exactly what the controller would refuse once the arm is moving. It does
 /// not check the first knot against the arm's position (that needs the
