@@ -1,7 +1,8 @@
 //! Criterion benchmarks of the motion planner: TOPP-RA at 500/2000
 //! gridpoints, all closed-form IK solutions for one pose, and a complete
 //! throw plan (release choice, three Ruckig phases, 1 kHz limit check,
-//! knots).
+//! knots), and the pre-stream check of that throw's knots (the controller's
+//! own checks, `StreamTrajectory::check_limits`).
 //!
 //! Run: `cargo bench -p ballista-host --bench planner`
 
@@ -70,9 +71,36 @@ fn throw(c: &mut Criterion) {
     });
 }
 
+fn pre_stream_check(c: &mut Criterion) {
+    use ballista_host::link::trajectory_file::{ModeRecord, TrajectoryRecord};
+    use ballista_shared::JointLimit;
+    let robot = UrModel::Ur5e.robot();
+    let home = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
+    let settings = ThrowSettings::default();
+    let plan = plan_throw(&robot, &home, &Point3::new(0.9, 0.3, 0.0), &settings).unwrap();
+    let stream = TrajectoryRecord::from_plan(&plan.trajectory, 0.05, 0.02, ModeRecord::Timed)
+        .to_stream()
+        .unwrap();
+    let l = &robot.limits;
+    let limits: Vec<JointLimit> = (0..6)
+        .map(|j| JointLimit {
+            position_min_rad: l.lower_rad[j] as f32,
+            position_max_rad: l.upper_rad[j] as f32,
+            velocity_max_rad_s: l.vel_rad_s[j] as f32,
+            acceleration_max_rad_s2: l.acc_rad_s2[j] as f32,
+            jerk_max_rad_s3: l.jerk_rad_s3[j] as f32,
+        })
+        .collect();
+    stream.check_limits(&limits).unwrap();
+    let knots = stream.knots.len();
+    c.bench_function(&format!("pre_stream_check_throw_{knots}_knots"), |b| {
+        b.iter(|| black_box(stream.check_limits(&limits)).unwrap())
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30);
-    targets = toppra, ik, throw
+    targets = toppra, ik, throw, pre_stream_check
 }
 criterion_main!(benches);
