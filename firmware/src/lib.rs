@@ -43,7 +43,7 @@ pub use config::{ConfigError, ControllerConfig, KNOT_CAPACITY};
 pub use controller::Controller;
 pub use executor::{Executor, ExecutorStats};
 pub use setpoint::{Measured, Setpoint};
-pub use validate::KnotValidator;
+pub use validate::{KnotValidator, SEGMENT_VELOCITY_TOLERANCE};
 
 /// Re-exported so the simulator and the boards name the same types.
 pub use ballista_shared::units::{GripperState, JointLimit, JointLimits, JointVector};

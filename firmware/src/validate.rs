@@ -20,7 +20,7 @@ pub(crate) const SEGMENT_CHECK_POINTS: usize = 7;
 /// Hermite interpolant of knots sampled from a limit-saturating plan
 /// overshoots the limit by far less, a position jump between knots by far
 /// more.
-pub(crate) const SEGMENT_VELOCITY_TOLERANCE: f32 = 0.05;
+pub const SEGMENT_VELOCITY_TOLERANCE: f32 = 0.05;
 
 /// What a knot is checked against.
 pub(crate) struct KnotRules<'a> {

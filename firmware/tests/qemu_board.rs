@@ -449,7 +449,7 @@ fn qemu_board_tick_instruction_count() {
     let (idle_ticks, idle_counts) = (field("idle_ticks"), field("idle_counts"));
     assert!(ticks > 1000, "the throw ran: {line}");
     // The log is queued, never waited for; nothing of it was lost here.
-    assert_eq!(field("log_dropped"), 0, "{line}");
+    assert_eq!(field("log_dropped_lines"), 0, "{line}");
     println!(
         "board tick, running (6 DoF quintic): {:.0} instructions mean over {ticks} ticks, max {} ; idle: {:.0} mean over {idle_ticks}",
         counts as f64 * 40.0 / ticks as f64,

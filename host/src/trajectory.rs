@@ -216,31 +216,41 @@ pub fn whole_us_s(t_s: f64) -> f64 {
 /// that a knot's state belongs to the time it is sent with: a state sampled
 /// 0.3 µs away from its wire time is off by `v · 0.3 µs` in position, which
 /// the executor's quintic over a short segment turns into several rad/s² of
-/// acceleration. A time that rounds onto an earlier knot's is dropped; the
-/// last knot is the end of the motion.
+/// acceleration. The last knot is the end of the motion.
+///
+/// A grid knot closer than half a period to an extra knot or to the end is
+/// left out, so that no segment is shorter than half a period (the
+/// controller's f32 acceleration bound loosens as 1/T²,
+/// `ballista_shared::segment`): segments last from half a period to one
+/// and a half.
 pub fn sample_knots_with(motion: &dyn Motion, rate_hz: f64, extra_t_s: &[f64]) -> Vec<Knot> {
     let duration = motion.duration_s();
     let dt = 1.0 / rate_hz;
     let n = (duration / dt).ceil().max(1.0) as usize;
     let whole_us = whole_us_s;
     let end = whole_us(duration);
-    let mut times: Vec<f64> = (0..n).map(|k| whole_us(k as f64 * dt)).collect();
-    times.extend(
-        extra_t_s
-            .iter()
-            .filter(|t| **t > 0.0 && **t < duration)
-            .map(|t| whole_us(*t)),
-    );
-    times.retain(|t| *t < end);
-    times.push(end);
+    let mut fixed: Vec<f64> = extra_t_s
+        .iter()
+        .filter(|t| **t > 0.0 && **t < duration)
+        .map(|t| whole_us(*t))
+        .filter(|t| *t > 0.0 && *t < end)
+        .collect();
+    fixed.push(end);
+    let mut times: Vec<f64> = (0..n)
+        .map(|k| whole_us(k as f64 * dt))
+        .filter(|&g| g == 0.0 || fixed.iter().all(|&x| (g - x).abs() >= 0.5 * dt))
+        .collect();
+    times.append(&mut fixed);
     times.sort_by(f64::total_cmp);
     times.dedup();
     let mut state = JointState::default();
     let mut knots: Vec<Knot> = Vec::with_capacity(times.len());
     for t in times {
         // The last knot carries the motion's end state (at rest), at the
-        // end rounded to the µs (< 0.5 µs away).
-        motion.sample_into(if t == end { duration } else { t }, &mut state);
+        // end rounded to the µs (< 0.5 µs away); a motion shorter than
+        // 0.5 µs is its start alone.
+        let at = if t == end && end > 0.0 { duration } else { t };
+        motion.sample_into(at, &mut state);
         knots.push(Knot {
             t_s: t,
             q: state.q.clone(),

@@ -28,7 +28,13 @@ fn planned() -> Trajectory {
 fn knots_come_at_the_knot_rate_and_end_exactly_at_the_duration() {
     let t = planned();
     for w in t.knots.windows(2) {
-        assert!(w[1].t_s > w[0].t_s && w[1].t_s - w[0].t_s <= 1.0 / 250.0 + 1e-12);
+        // Half a period to one and a half (a grid knot near the end is
+        // left out rather than make a short last segment).
+        let dt = w[1].t_s - w[0].t_s;
+        assert!(
+            (0.5 / 250.0 - 1e-12..=1.5 / 250.0 + 1e-12).contains(&dt),
+            "{dt}"
+        );
     }
     assert_eq!(t.knots[0].t_s, 0.0);
     assert_eq!(t.knots.last().unwrap().t_s, t.duration_s);
@@ -113,4 +119,38 @@ fn time_optimal_knots_keep_the_executors_interpolation_within_the_limits() {
         .parametrization;
     let (vel, acc) = knot_interpolant_usage(&sample_knots(&held, 500.0), &limits);
     assert!(vel <= 1.0 + 1e-6 && acc <= 1.0 + 1e-6, "{vel} {acc}");
+}
+
+#[test]
+fn knots_lie_on_whole_microseconds_and_no_segment_is_shorter_than_half_a_period() {
+    use ballista_host::moves::JointMove;
+    use ballista_host::trajectory::{sample_knots_with, Motion};
+    let limits = UrModel::Ur5e.limits();
+    let home = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
+    let mut away = home;
+    away[0] += 0.5;
+    let m = JointMove::rest_to_rest(&home, &away, &limits).unwrap();
+    // An extra knot 1 µs after a grid knot, one 0.3 µs before another.
+    let extras = [0.200_001, 0.399_999_7];
+    let knots = sample_knots_with(&m, 500.0, &extras);
+    for k in &knots {
+        let us = k.t_s * 1e6;
+        assert!((us - us.round()).abs() < 1e-6, "{}", k.t_s);
+    }
+    for w in knots.windows(2) {
+        let dt = w[1].t_s - w[0].t_s;
+        assert!(
+            (1e-3 - 1e-9..=3e-3 + 1e-9).contains(&dt),
+            "{} → {}",
+            w[0].t_s,
+            w[1].t_s
+        );
+    }
+    for x in [0.200_001, 0.4] {
+        assert!(knots.iter().any(|k| (k.t_s - x).abs() < 1e-9), "{x}");
+    }
+    // The last knot is the end state at the end rounded to the µs.
+    let last = knots.last().unwrap();
+    assert!((last.t_s - m.duration_s()).abs() <= 0.5e-6);
+    assert!((last.q[0] - away[0]).abs() < 1e-9);
 }

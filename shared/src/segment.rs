@@ -101,11 +101,15 @@ pub fn segment_peak_acceleration(
 /// cannot resolve over the segment.
 ///
 /// Each knot position is rounded to half a unit in the last place, so the
-/// difference of the two can be off by one unit (`|q| · ε`). The largest
-/// acceleration the quintic makes of a position step `h` is `(10/√3) h / T²`
-/// (the cubic's `6 h / T²`); at 1 kHz and |q| = 6 rad that is 2.9 rad/s²,
-/// at 500 Hz 0.7 rad/s². The controller's setpoints are `f32` positions
-/// too, so this is no acceleration a planner could remove.
+/// difference of the two can be off by one unit, at most `|q| · ε`
+/// (ε = 2⁻²³). The largest acceleration the quintic makes of a position
+/// step `h` is `(10/√3) h / T²` (the cubic's `6 h / T²`), so the allowance
+/// is `6 · |q| · ε / T²`: at 1 kHz 1.07 rad/s² at |q| = 1.5 rad and 4.3
+/// rad/s² at 6 rad, at 500 Hz a quarter of that. It grows as 1/T², so a
+/// segment much shorter than the servo period is checked only loosely
+/// (Ballista's planners make none shorter than half their knot period).
+/// The controller's setpoints are `f32` positions too, so this is no
+/// acceleration a planner could remove.
 pub fn segment_acceleration_bound(
     acceleration_max_rad_s2: f32,
     duration_s: f32,

@@ -199,10 +199,9 @@ fn main() -> ! {
                     + u64::from(counts_into_tick());
                 let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
                 gripper::arm_release(due.min(u64::from(u32::MAX)) as u32);
-                let _ = writeln!(
-                    logq,
+                logq.line(format_args!(
                     "release armed now_counts={now_counts} due_counts={due} target_us={at_us}"
-                );
+                ));
                 release_at_us = Some(at_us);
             } else if setpoint.gripper == GripperState::Open {
                 release_at_us = None;
@@ -216,12 +215,12 @@ fn main() -> ! {
             }
             arm.step(&setpoint, period_us as f32 * 1e-6);
             if tick.is_multiple_of(1000) {
-                let _ = writeln!(
-                    logq,
-                    "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={} log_dropped={}",
+                let dropped = logq.dropped_lines();
+                logq.line(format_args!(
+                    "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={} log_dropped_lines={}",
                     running.ticks, running.counts, running.max, idle.ticks, idle.counts, overruns,
-                    logq.dropped()
-                );
+                    dropped
+                ));
             }
         }
         let fired = gripper::FIRED_TICK.load(Ordering::Acquire);
@@ -229,7 +228,7 @@ fn main() -> ! {
             gripper::FIRED_TICK.store(u32::MAX, Ordering::Release);
             let counts = gripper::FIRED_COUNTS.load(Ordering::Relaxed);
             let at_us = u64::from(fired) * u64::from(period_us) + u64::from(counts / COUNTS_PER_US);
-            let _ = writeln!(logq, "release output switched at_us={at_us}");
+            logq.line(format_args!("release output switched at_us={at_us}"));
         }
         // Frames leave the session only when the queue has room for one:
         // what the UART cannot take yet stays with the session, never lost.

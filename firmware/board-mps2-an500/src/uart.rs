@@ -131,43 +131,51 @@ fn pump<const N: usize>(bytes: &mut heapless::Deque<u8, N>, uart: &Uart) {
     }
 }
 
-/// The text log as the servo loop writes it: `write!` queues what fits and
-/// counts the rest as dropped, never waiting for the UART; [`LogQueue::pump`]
-/// feeds the UART between ticks. (Boot and panic messages, outside the
+/// The text log as the servo loop writes it: [`LogQueue::line`] queues a
+/// whole line or, when the line does not fit, none of it (counted), never
+/// waiting for the UART; [`LogQueue::pump`] feeds the UART between ticks. A
+/// reader never sees a cut line. (Boot and panic messages, outside the
 /// servo loop, go to the [`Uart`] directly.)
 pub struct LogQueue<const N: usize> {
     bytes: heapless::Deque<u8, N>,
-    dropped: u32,
+    dropped_lines: u32,
 }
+
+/// Longest log line, newline included; a longer one is dropped (counted).
+pub const LOG_LINE_BYTES: usize = 192;
 
 impl<const N: usize> LogQueue<N> {
     /// An empty log queue.
     pub const fn new() -> Self {
         Self {
             bytes: heapless::Deque::new(),
-            dropped: 0,
+            dropped_lines: 0,
         }
     }
 
-    /// Bytes dropped so far because the queue was full.
-    pub fn dropped(&self) -> u32 {
-        self.dropped
+    /// Lines dropped so far because the queue was full (or a line longer
+    /// than [`LOG_LINE_BYTES`]).
+    pub fn dropped_lines(&self) -> u32 {
+        self.dropped_lines
+    }
+
+    /// Queues `args` and a newline as one line, whole or not at all.
+    pub fn line(&mut self, args: core::fmt::Arguments<'_>) {
+        use core::fmt::Write;
+        let mut line: heapless::String<LOG_LINE_BYTES> = heapless::String::new();
+        let formatted = line.write_fmt(args).is_ok() && line.push('\n').is_ok();
+        if !formatted || line.len() > N - self.bytes.len() {
+            self.dropped_lines = self.dropped_lines.saturating_add(1);
+            return;
+        }
+        for &b in line.as_bytes() {
+            let _ = self.bytes.push_back(b);
+        }
     }
 
     /// Moves bytes into the UART until its buffer is full or the queue is
     /// empty; at most `N` bytes per call.
     pub fn pump(&mut self, uart: &Uart) {
         pump(&mut self.bytes, uart);
-    }
-}
-
-impl<const N: usize> core::fmt::Write for LogQueue<N> {
-    fn write_str(&mut self, s: &str) -> core::fmt::Result {
-        for &b in s.as_bytes() {
-            if self.bytes.push_back(b).is_err() {
-                self.dropped = self.dropped.saturating_add(1);
-            }
-        }
-        Ok(())
     }
 }

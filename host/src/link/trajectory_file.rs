@@ -13,7 +13,7 @@
 
 use std::path::Path;
 
-use ballista_firmware::KnotValidator;
+use ballista_firmware::{KnotValidator, SEGMENT_VELOCITY_TOLERANCE};
 use ballista_shared::units::{joint_vector, JointLimit};
 use ballista_shared::ErrorCode;
 use ballista_shared::{Interpolation, Knot, ReleaseEvent, ReleaseMode};
@@ -546,8 +546,11 @@ impl StreamTrajectory {
     /// Then it runs the controller's own knot checks
     /// ([`ballista_firmware::KnotValidator`]), so the segments between the
     /// knots are held to the controller's bounds (positions and speeds at 7
-    /// points, the exact peak acceleration) in the same f32 arithmetic:
-    /// nothing the controller would refuse mid-stream is sent.
+    /// points, the exact peak acceleration) in the same f32 arithmetic: no
+    /// knot the controller would refuse mid-stream is sent. (The checks
+    /// that need the controller's state or configuration stay with it: the
+    /// first knot's distance from the arm, and the last knot at rest within
+    /// its `stopped_velocity_rad_s`, checked at `TrajectoryEnd`.)
     /// The first violation is returned and nothing is sent.
     pub fn check_limits(&self, limits: &[JointLimit]) -> Result<(), LimitViolation> {
         let mut previous: Option<&Knot> = None;
@@ -570,8 +573,15 @@ impl StreamTrajectory {
                     let mean = (q - p_q) / dt_s;
                     // Positions are f32 on the wire: allow their rounding.
                     let rounding = 2.0 * q.abs().max(p_q.abs()) * f64::from(f32::EPSILON) / dt_s;
+                    // A cubic or quintic segment may run 5 % over the
+                    // limit inside (the controller's allowance); its mean
+                    // speed is at most its peak.
+                    let allowance = match self.interpolation {
+                        Interpolation::Linear => 1e-6,
+                        _ => f64::from(SEGMENT_VELOCITY_TOLERANCE),
+                    };
                     let v_max = f64::from(l.velocity_max_rad_s);
-                    if mean.abs() > v_max * (1.0 + 1e-6) + rounding {
+                    if mean.abs() > v_max * (1.0 + allowance) + rounding {
                         return Err(violation(
                             "mean velocity since the previous knot",
                             mean,
@@ -947,6 +957,25 @@ mod tests {
         assert!(v.value > 1.575 && v.value <= 1.875 && v.limit == 1.5, "{v}");
         limit.velocity_max_rad_s = 1.9;
         assert!(r.to_stream().unwrap().check_limits(&[limit, limit]).is_ok());
+        // A segment 2 % over the limit on average, 3.75 % at its middle, is
+        // within the controller's 5 % and passes the host too.
+        let moving = |t_s: f64, q0: f64| KnotRecord {
+            t_s,
+            q: vec![q0, 0.0],
+            qd: Some(vec![1.0, 0.0]),
+            qdd: Some(vec![0.0, 0.0]),
+        };
+        let over = TrajectoryRecord {
+            duration_s: 0.1,
+            knots: vec![moving(0.0, 0.0), moving(0.1, 0.102)],
+            release: None,
+        };
+        limit.velocity_max_rad_s = 1.0;
+        assert!(over
+            .to_stream()
+            .unwrap()
+            .check_limits(&[limit, limit])
+            .is_ok());
     }
 
     #[test]

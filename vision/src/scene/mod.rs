@@ -42,8 +42,10 @@ pub enum Preset {
     },
     /// Exactly `objects` objects in the bin, a random bottle/can mix: the
     /// reading of the seed's presets in which "at most N" bounds the pile
-    /// rather than draws its size, as the seed's Table 3.2 counts 1000
-    /// scenes for each class (every pile held both).
+    /// rather than draws its size. The seed's Table 3.2 counts 1000 scenes
+    /// for each class, so its piles held both; here a pile holds one class
+    /// alone with probability 2/(N+1) (18 % at N = 10, 2 % at N = 100),
+    /// against far more for 1..=N objects.
     FullMix {
         /// The object count.
         objects: usize,
