@@ -26,7 +26,7 @@ use crate::release::{ArmedRelease, Decision, Q16};
 use crate::scaling::{to_q16, SpeedScale, ONE_Q16};
 use crate::setpoint::{fill, to_array, JointState, Measured, Setpoint};
 use crate::stop::StopPlanner;
-use crate::validate::{check_knot, KnotRules, Previous};
+use crate::validate::{KnotRules, KnotValidator, Previous};
 
 /// Per-joint tolerances of one trajectory.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -537,10 +537,10 @@ impl Executor {
             limits: &self.config.limits,
             interpolation: track.interpolation,
         };
-        let mut previous = track.last;
-        for (i, knot) in knots.iter().enumerate() {
-            let index = first_index.saturating_add(i as u32);
-            check_knot(&rules, index, knot, previous.as_ref())?;
+        let mut validator = KnotValidator::resume(rules, track.last, first_index);
+        for knot in knots {
+            let index = validator.index();
+            validator.check(knot)?;
             if index == 0 {
                 let (target, tol_q, tol_qd) = match which {
                     Which::Active => (self.cmd, self.config.start_tolerance_rad, None),
@@ -567,12 +567,6 @@ impl Executor {
                 };
                 continuity(knot, &target, tol_q, tol_qd)?;
             }
-            let stored = StoredKnot::from_knot(
-                knot,
-                track.interpolation.has_velocity(),
-                track.interpolation.has_acceleration(),
-            );
-            previous = Some(Previous::of(&stored));
         }
         Ok(())
     }

@@ -59,12 +59,11 @@ impl Previous {
 }
 
 /// The controller's knot checks (each knot's values, and the segment into
-/// it; the table in docs/executor.md) run one knot after another outside an
-/// executor. The
-/// host runs it over a whole trajectory before streaming, so it refuses
-/// exactly what the controller would refuse once the arm is moving. It does
-/// not check the first knot against the arm's position (that needs the
-/// controller's state).
+/// it; the table in docs/executor.md), one knot after another. The executor
+/// runs it on every knot it receives; the host runs it over a whole
+/// trajectory before streaming, so it refuses exactly what the controller
+/// would refuse once the arm is moving. It does not check the first knot
+/// against the arm's position (that needs the controller's state).
 pub struct KnotValidator<'a> {
     rules: KnotRules<'a>,
     previous: Option<Previous>,
@@ -74,15 +73,30 @@ pub struct KnotValidator<'a> {
 impl<'a> KnotValidator<'a> {
     /// A validator for `dof` joints under `limits` (one per joint).
     pub fn new(dof: usize, limits: &'a [JointLimit], interpolation: Interpolation) -> Self {
-        KnotValidator {
-            rules: KnotRules {
+        Self::resume(
+            KnotRules {
                 dof,
                 limits,
                 interpolation,
             },
-            previous: None,
-            index: 0,
+            None,
+            0,
+        )
+    }
+
+    /// A validator that continues a trajectory after `previous`, whose next
+    /// knot is number `index`.
+    pub(crate) fn resume(rules: KnotRules<'a>, previous: Option<Previous>, index: u32) -> Self {
+        KnotValidator {
+            rules,
+            previous,
+            index,
         }
+    }
+
+    /// The number of the next knot.
+    pub(crate) fn index(&self) -> u32 {
+        self.index
     }
 
     /// Checks the next knot (the first must be at t = 0); on success it

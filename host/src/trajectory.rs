@@ -227,17 +227,17 @@ pub fn sample_knots_with(motion: &dyn Motion, rate_hz: f64, extra_t_s: &[f64]) -
     let duration = motion.duration_s();
     let dt = 1.0 / rate_hz;
     let n = (duration / dt).ceil().max(1.0) as usize;
-    let whole_us = whole_us_s;
-    let end = whole_us(duration);
+    let end = whole_us_s(duration);
+    // Extra times strictly inside the motion once on their µs (NaN too is
+    // left out by the comparisons).
     let mut fixed: Vec<f64> = extra_t_s
         .iter()
-        .filter(|t| **t > 0.0 && **t < duration)
-        .map(|t| whole_us(*t))
+        .map(|t| whole_us_s(*t))
         .filter(|t| *t > 0.0 && *t < end)
         .collect();
     fixed.push(end);
     let mut times: Vec<f64> = (0..n)
-        .map(|k| whole_us(k as f64 * dt))
+        .map(|k| whole_us_s(k as f64 * dt))
         .filter(|&g| g == 0.0 || fixed.iter().all(|&x| (g - x).abs() >= 0.5 * dt))
         .collect();
     times.append(&mut fixed);
