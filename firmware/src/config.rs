@@ -14,6 +14,10 @@ pub const MAX_TELEMETRY_PERIOD_US: u32 = 60_000_000;
 /// Largest number of queued events awaiting the link.
 pub const EVENT_QUEUE: usize = 16;
 
+/// Speed below which a joint counts as at rest by default, rad/s
+/// ([`ControllerConfig::stopped_velocity_rad_s`]).
+pub const DEFAULT_STOPPED_VELOCITY_RAD_S: f32 = 1e-2;
+
 /// Everything the executor needs to know about the controller it runs on.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerConfig {
@@ -83,14 +87,15 @@ impl ControllerConfig {
             start_tolerance_rad: 0.01,
             replace_tolerance_rad: 1e-3,
             replace_velocity_tolerance_rad_s: 1e-2,
-            stopped_velocity_rad_s: 1e-2,
+            stopped_velocity_rad_s: DEFAULT_STOPPED_VELOCITY_RAD_S,
             speed_slew_per_s: 4.0,
         }
     }
 
     /// Checks the configuration itself: DoF within 1..=MAX_JOINTS and equal
     /// to the number of limits, a servo period of 100 µs to 100 ms, limits
-    /// finite, ordered and positive.
+    /// finite, ordered and positive, tolerances and the speed slew finite
+    /// and positive.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let dof = usize::from(self.dof);
         if dof == 0 || dof > MAX_JOINTS || self.limits.len() != dof {
@@ -113,6 +118,21 @@ impl ControllerConfig {
                 return Err(ConfigError::Limit { joint: joint as u8 });
             }
         }
+        let tolerances = [
+            ("start_tolerance_rad", self.start_tolerance_rad),
+            ("replace_tolerance_rad", self.replace_tolerance_rad),
+            (
+                "replace_velocity_tolerance_rad_s",
+                self.replace_velocity_tolerance_rad_s,
+            ),
+            ("stopped_velocity_rad_s", self.stopped_velocity_rad_s),
+            ("speed_slew_per_s", self.speed_slew_per_s),
+        ];
+        for (name, value) in tolerances {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ConfigError::Tolerance { name });
+            }
+        }
         Ok(())
     }
 }
@@ -129,6 +149,11 @@ pub enum ConfigError {
         /// The joint.
         joint: u8,
     },
+    /// A tolerance or the speed slew is not finite and positive.
+    Tolerance {
+        /// The field.
+        name: &'static str,
+    },
 }
 
 impl core::fmt::Display for ConfigError {
@@ -137,8 +162,43 @@ impl core::fmt::Display for ConfigError {
             ConfigError::Dof => write!(f, "dof must be 1..={MAX_JOINTS} and match the limits"),
             ConfigError::ServoPeriod => f.write_str("servo period must be 100 µs..=100 ms"),
             ConfigError::Limit { joint } => write!(f, "joint {joint}: limits invalid"),
+            ConfigError::Tolerance { name } => write!(f, "{name} must be finite and positive"),
         }
     }
 }
 
 impl core::error::Error for ConfigError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tolerance_that_is_not_finite_and_positive_is_refused_by_name() {
+        assert_eq!(ControllerConfig::ur5e_default().validate(), Ok(()));
+        let mut c = ControllerConfig::ur5e_default();
+        c.stopped_velocity_rad_s = f32::NAN;
+        assert_eq!(
+            c.validate(),
+            Err(ConfigError::Tolerance {
+                name: "stopped_velocity_rad_s"
+            })
+        );
+        let mut c = ControllerConfig::ur5e_default();
+        c.start_tolerance_rad = 0.0;
+        assert_eq!(
+            c.validate(),
+            Err(ConfigError::Tolerance {
+                name: "start_tolerance_rad"
+            })
+        );
+        let mut c = ControllerConfig::ur5e_default();
+        c.speed_slew_per_s = f32::INFINITY;
+        assert_eq!(
+            c.validate(),
+            Err(ConfigError::Tolerance {
+                name: "speed_slew_per_s"
+            })
+        );
+    }
+}

@@ -142,5 +142,6 @@ pub fn capabilities(config: &ControllerConfig) -> Capabilities {
         knot_capacity: KNOT_CAPACITY as u16,
         limits: config.limits.clone(),
         max_frame_len: MAX_FRAME_LEN as u16,
+        stopped_velocity_rad_s: config.stopped_velocity_rad_s,
     }
 }

@@ -26,7 +26,7 @@ use crate::release::{ArmedRelease, Decision, Q16};
 use crate::scaling::{to_q16, SpeedScale, ONE_Q16};
 use crate::setpoint::{fill, to_array, JointState, Measured, Setpoint};
 use crate::stop::StopPlanner;
-use crate::validate::{KnotRules, KnotValidator, Previous};
+use crate::validate::{check_at_rest, KnotRules, KnotValidator, Previous};
 
 /// Per-joint tolerances of one trajectory.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -581,21 +581,18 @@ impl Executor {
                     ..Reject::new(ErrorCode::KnotCountMismatch)
                 });
             };
-            if track.interpolation.has_velocity() {
-                let rest = self.config.stopped_velocity_rad_s;
-                for (j, &v) in last.qd.iter().take(self.dof).enumerate() {
-                    if v.abs() > rest {
-                        // The executor holds the last knot: it must be at rest.
-                        return Err(Reject::at(
-                            ErrorCode::VelocityLimit,
-                            knot_count - 1,
-                            j as u8,
-                            v,
-                            rest,
-                        ));
-                    }
-                }
-            }
+            // The executor holds the last knot: it must be at rest.
+            let rules = KnotRules {
+                dof: self.dof,
+                limits: &self.config.limits,
+                interpolation: track.interpolation,
+            };
+            check_at_rest(
+                &rules,
+                &last,
+                knot_count - 1,
+                self.config.stopped_velocity_rad_s,
+            )?;
             if let Some(r) = track.release {
                 if r.t_r_us > last.t_us {
                     return Err(Reject {

@@ -112,6 +112,49 @@ impl<'a> KnotValidator<'a> {
         self.index = self.index.saturating_add(1);
         Ok(())
     }
+
+    /// Checks that the last knot checked can end the trajectory: the
+    /// controller holds it, so a cubic or quintic trajectory must stop
+    /// there, every joint's speed within `stopped_velocity_rad_s` (the
+    /// controller's check at `TrajectoryEnd`). Linear knots carry no speed
+    /// and pass. Before any knot, nothing is checked.
+    pub fn check_end(&self, stopped_velocity_rad_s: f32) -> Result<(), Reject> {
+        match &self.previous {
+            Some(last) => check_at_rest(
+                &self.rules,
+                last,
+                self.index.saturating_sub(1),
+                stopped_velocity_rad_s,
+            ),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Checks that `last`, knot number `index`, is at rest: every joint's speed
+/// within `stopped_velocity_rad_s` when the interpolation carries speeds.
+pub(crate) fn check_at_rest(
+    rules: &KnotRules<'_>,
+    last: &Previous,
+    index: u32,
+    stopped_velocity_rad_s: f32,
+) -> Result<(), Reject> {
+    if !rules.interpolation.has_velocity() {
+        return Ok(());
+    }
+    for (j, &v) in last.qd.iter().take(rules.dof).enumerate() {
+        // A NaN threshold (a controller's garbled figure) refuses, too.
+        if v.abs() > stopped_velocity_rad_s || stopped_velocity_rad_s.is_nan() {
+            return Err(Reject::at(
+                ErrorCode::VelocityLimit,
+                index,
+                j as u8,
+                v,
+                stopped_velocity_rad_s,
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks knot number `index` given the previous accepted knot.

@@ -117,6 +117,11 @@ fn handshake_then_a_streamed_throw_reports_release_and_done() {
         (caps.dof, caps.knot_capacity, caps.servo_period_us),
         (6, 256, 1000)
     );
+    // The host's pre-stream check needs the controller's "at rest".
+    assert_eq!(
+        caps.stopped_velocity_rad_s,
+        ControllerConfig::ur5e_default().stopped_velocity_rad_s
+    );
     let f = rest_to_rest(HOME64, [1.0, -0.5, 0.8, 0.4, -0.3, 0.6], 1.5);
     // 301 knots: more than the buffer, so credit must pace the host.
     let knots = sampled(&f, 1_500_000, 5_000, Interpolation::Quintic);

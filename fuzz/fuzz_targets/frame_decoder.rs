@@ -38,6 +38,7 @@ fuzz_target!(|data: &[u8]| {
             knot_capacity: 256,
             limits: JointLimits::new(),
             max_frame_len: MAX_FRAME_LEN as u16,
+            stopped_velocity_rad_s: 0.01,
         },
         200,
         LinkConfig::default(),

@@ -37,6 +37,7 @@ fn capabilities() -> Capabilities {
         knot_capacity: 256,
         limits: heapless::Vec::new(),
         max_frame_len: MAX_FRAME_LEN as u16,
+        stopped_velocity_rad_s: 0.01,
     }
 }
 

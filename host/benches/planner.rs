@@ -91,10 +91,12 @@ fn pre_stream_check(c: &mut Criterion) {
             jerk_max_rad_s3: l.jerk_rad_s3[j] as f32,
         })
         .collect();
-    stream.check_limits(&limits).unwrap();
+    // The controller's default "at rest" speed.
+    let rest_rad_s = ballista_firmware::DEFAULT_STOPPED_VELOCITY_RAD_S;
+    stream.check_limits(&limits, rest_rad_s).unwrap();
     let knots = stream.knots.len();
     c.bench_function(&format!("pre_stream_check_throw_{knots}_knots"), |b| {
-        b.iter(|| black_box(stream.check_limits(&limits)).unwrap())
+        b.iter(|| black_box(stream.check_limits(&limits, rest_rad_s)).unwrap())
     });
 }
 

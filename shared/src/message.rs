@@ -11,7 +11,7 @@ use crate::units::{
 };
 
 /// Protocol version spoken by this crate; the handshake refuses any other.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Largest number of knots in one [`HostMessage::TrajectoryKnots`].
 pub const MAX_KNOTS_PER_MESSAGE: usize = 4;
@@ -166,6 +166,11 @@ pub struct Capabilities {
     pub limits: JointLimits,
     /// Largest frame the controller accepts, bytes including the delimiter.
     pub max_frame_len: u16,
+    /// Speed below which a joint counts as at rest, rad/s: a cubic or
+    /// quintic trajectory's last knot must be within it on every joint
+    /// (the controller holds that knot), or `TrajectoryEnd` is refused.
+    /// The host checks it before streaming.
+    pub stopped_velocity_rad_s: f32,
 }
 
 /// Executor lifecycle phase, as reported in telemetry.

@@ -228,6 +228,7 @@ fn the_largest_possible_messages_fit_a_frame() {
             knot_capacity: u16::MAX,
             limits: (0..MAX_JOINTS).map(|_| limit).collect(),
             max_frame_len: u16::MAX,
+            stopped_velocity_rad_s: f32::MAX,
         },
     };
     let env = Envelope {

@@ -15,6 +15,7 @@ fn caps() -> Capabilities {
         knot_capacity: 256,
         limits: JointLimits::new(),
         max_frame_len: MAX_FRAME_LEN as u16,
+        stopped_velocity_rad_s: 0.01,
     }
 }
 

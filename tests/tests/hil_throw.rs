@@ -3,6 +3,7 @@
 //! ticking against the simulated UR5e-like arm, gripper and bottle.
 //! Every run is seeded and deterministic.
 
+use ballista_firmware::DEFAULT_STOPPED_VELOCITY_RAD_S;
 use ballista_hil::cell::TickRecord;
 use ballista_hil::link::{FaultConfig, Stall};
 use ballista_host::link::demo::{plan_demo_throw, trials, DemoSettings};
@@ -383,4 +384,86 @@ fn a_trajectory_over_the_limits_is_refused_by_the_controller_before_any_motion()
     assert_eq!((reject.joint, reject.knot), (Some(1), Some(k as u32)));
     assert_eq!(reject.limit, limit);
     never_moved(&run);
+}
+
+/// Cuts the throw 60 ms before its end, in the braking after the release:
+/// every segment is the planner's, but the last knot still moves.
+fn ending_in_motion(trial: &mut ThrowTrial) -> (usize, f32) {
+    let end_us = trial.trajectory.duration_us() - 60_000;
+    trial.trajectory.knots.retain(|k| k.t_us <= end_us);
+    let last = trial.trajectory.knots.last().unwrap();
+    let fastest = last.qd_rad_s.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+    assert!(
+        trial.trajectory.release.as_ref().unwrap().t_us < last.t_us,
+        "the release lies before the cut"
+    );
+    (trial.trajectory.knots.len() - 1, fastest)
+}
+
+#[test]
+fn a_trajectory_that_ends_moving_is_refused_by_the_host_before_any_motion() {
+    let (_, [mut ours, _]) = planned(&quiet(2));
+    let (last, fastest) = ending_in_motion(&mut ours);
+    assert!(fastest > 0.1, "still moving: {fastest} rad/s");
+    let run = ours.run_raw(100_000).unwrap();
+    match &run.report.outcome {
+        Some(StreamOutcome::Failed(StreamError::Limit(v))) => {
+            println!("{}", StreamError::Limit(v.clone()));
+            assert_eq!(v.knot, last);
+            assert!(v.quantity.contains("last knot"), "{v}");
+            assert_eq!(v.limit, f64::from(DEFAULT_STOPPED_VELOCITY_RAD_S));
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(run.report.knots_sent, 0);
+    never_moved(&run);
+}
+
+#[test]
+fn a_trajectory_that_ends_moving_is_refused_by_the_controller_at_its_end() {
+    // Without the host's check the controller refuses it at `TrajectoryEnd`
+    // (the trajectory is longer than its knot buffer, so the end comes
+    // late); it then stops the arm within its limits.
+    let (_, [mut ours, _]) = planned(&quiet(2));
+    let (last, _) = ending_in_motion(&mut ours);
+    ours.options.check_limits = false;
+    let run = ours.run_raw(500_000).unwrap();
+    let reject = match &run.report.outcome {
+        Some(StreamOutcome::Failed(StreamError::Refused(r))) => *r,
+        other => panic!("{other:?}"),
+    };
+    println!("{}", StreamError::Refused(reject));
+    assert_eq!(reject.code, ErrorCode::VelocityLimit);
+    assert_eq!(reject.knot, Some(last as u32));
+    assert_eq!(reject.limit, DEFAULT_STOPPED_VELOCITY_RAD_S);
+    let records = run.cell.records();
+    let q0 = &records[0].q_cmd_rad;
+    let moved_at = records.iter().find(|r| &r.q_cmd_rad != q0).map(|r| r.t_us);
+    let stopped_at = run.report.events.iter().find_map(|e| match e {
+        Event::Stopped { controller_time_us } => Some(*controller_time_us),
+        _ => None,
+    });
+    println!("moved at {moved_at:?} µs, stopped at {stopped_at:?} µs");
+    // The arm had started: the refusal came mid-motion, which is what the
+    // host's check prevents.
+    assert!(moved_at.is_some() && stopped_at > moved_at);
+    // The planner's segments may run up to the controller's 5 % allowance
+    // between knots; the stop itself stays within the limits.
+    for r in records {
+        for (j, l) in ours.cell.controller.limits.iter().enumerate() {
+            let (v, a) = (r.qd_cmd_rad_s[j].abs(), r.qdd_cmd_rad_s2[j].abs());
+            assert!(
+                v <= f64::from(l.velocity_max_rad_s) * 1.05,
+                "joint {j} v {v} at {}",
+                r.t_us
+            );
+            assert!(
+                a <= f64::from(l.acceleration_max_rad_s2) * 1.05,
+                "joint {j} a {a} at {}",
+                r.t_us
+            );
+        }
+    }
+    let rest = records.last().unwrap();
+    assert!(rest.qd_rad_s.iter().all(|v| v.abs() < 0.01), "{rest:?}");
 }

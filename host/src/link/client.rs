@@ -187,6 +187,7 @@ mod tests {
                 knot_capacity: 64,
                 limits: [limit(), limit()].into_iter().collect(),
                 max_frame_len: MAX_FRAME_LEN as u16,
+                stopped_velocity_rad_s: 0.01,
             };
             let mut session = ControllerSession::new(caps, 5_000, LinkConfig::default());
             session.set_credit(64);

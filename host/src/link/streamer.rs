@@ -555,7 +555,10 @@ impl Streamer {
             return self.close_with(StreamOutcome::Failed(e), now_us);
         }
         if self.options.check_limits {
-            if let Err(v) = self.trajectory.check_limits(&caps.limits) {
+            if let Err(v) = self
+                .trajectory
+                .check_limits(&caps.limits, caps.stopped_velocity_rad_s)
+            {
                 return self.close_with(StreamOutcome::Failed(StreamError::Limit(v)), now_us);
             }
         }

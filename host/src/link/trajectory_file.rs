@@ -230,7 +230,8 @@ pub struct LimitViolation {
     pub t_s: f64,
     /// Joint index.
     pub joint: usize,
-    /// `position`, `velocity` or `acceleration`.
+    /// What broke it: `position`, `velocity` or `acceleration` at a knot,
+    /// or a phrase naming the segment or the trajectory's end.
     pub quantity: &'static str,
     /// The offending value (rad, rad/s, rad/s²).
     pub value: f64,
@@ -547,12 +548,19 @@ impl StreamTrajectory {
     /// ([`ballista_firmware::KnotValidator`]), so the segments between the
     /// knots are held to the controller's bounds (positions and speeds at 7
     /// points, the exact peak acceleration) in the same f32 arithmetic: no
-    /// knot the controller would refuse mid-stream is sent. (The checks
-    /// that need the controller's state or configuration stay with it: the
-    /// first knot's distance from the arm, and the last knot at rest within
-    /// its `stopped_velocity_rad_s`, checked at `TrajectoryEnd`.)
+    /// knot the controller would refuse mid-stream is sent. Last, the last
+    /// knot of a cubic or quintic trajectory must be at rest, every joint
+    /// within `stopped_velocity_rad_s` (the controller's figure, from its
+    /// `Capabilities`; it refuses such a trajectory at `TrajectoryEnd`,
+    /// which may come after the arm has started). The one check that needs
+    /// the controller's state stays with it: the first knot's distance from
+    /// the arm.
     /// The first violation is returned and nothing is sent.
-    pub fn check_limits(&self, limits: &[JointLimit]) -> Result<(), LimitViolation> {
+    pub fn check_limits(
+        &self,
+        limits: &[JointLimit],
+        stopped_velocity_rad_s: f32,
+    ) -> Result<(), LimitViolation> {
         let mut previous: Option<&Knot> = None;
         let mut controller = KnotValidator::new(self.dof, limits, self.interpolation);
         for (i, k) in self.knots.iter().enumerate() {
@@ -632,6 +640,17 @@ impl StreamTrajectory {
                 });
             }
         }
+        if let Err(r) = controller.check_end(stopped_velocity_rad_s) {
+            let knot = self.knots.len().saturating_sub(1);
+            return Err(LimitViolation {
+                knot,
+                t_s: self.knots.last().map_or(0.0, |k| f64::from(k.t_us) * 1e-6),
+                joint: r.joint.map_or(0, usize::from),
+                quantity: "last knot's velocity (a trajectory ends at rest)",
+                value: f64::from(r.value),
+                limit: f64::from(r.limit),
+            });
+        }
         Ok(())
     }
 }
@@ -639,6 +658,25 @@ impl StreamTrajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The controller's default at-rest speed, rad/s.
+    const REST_RAD_S: f32 = 0.01;
+    /// Waives the end-at-rest check, for segments cut from a motion.
+    const ANY_END: f32 = f32::INFINITY;
+
+    /// Limits the test records' segments keep: ±1 rad; 20 rad/s (18.75 in
+    /// the middle of their segments); the records' knots are at rest, so
+    /// each 10 ms segment accelerates hard (≈ 5,800 rad/s² for 0.1 rad),
+    /// which is not what these tests look at.
+    fn record_limit() -> JointLimit {
+        JointLimit {
+            position_min_rad: -1.0,
+            position_max_rad: 1.0,
+            velocity_max_rad_s: 20.0,
+            acceleration_max_rad_s2: 1.0e5,
+            jerk_max_rad_s3: 100.0,
+        }
+    }
 
     fn knot(t_s: f64, q0: f64) -> KnotRecord {
         KnotRecord {
@@ -877,19 +915,19 @@ mod tests {
             acceleration_max_rad_s2: 1.0e5,
             jerk_max_rad_s3: 100.0,
         };
-        let v = t.check_limits(&[limit, limit]).unwrap_err();
+        let v = t.check_limits(&[limit, limit], REST_RAD_S).unwrap_err();
         assert_eq!((v.knot, v.joint, v.quantity), (2, 0, "position"));
         assert!(v.to_string().contains("knot 2"), "{v}");
         let mut wide = limit;
         wide.position_max_rad = 1.0;
-        assert!(t.check_limits(&[wide, wide]).is_ok());
+        assert!(t.check_limits(&[wide, wide], REST_RAD_S).is_ok());
     }
 
     /// What the two-joint check refuses in `r`, both joints under `limit`.
     fn refusal(r: &TrajectoryRecord, limit: JointLimit) -> LimitViolation {
         r.to_stream()
             .unwrap()
-            .check_limits(&[limit, limit])
+            .check_limits(&[limit, limit], REST_RAD_S)
             .unwrap_err()
     }
 
@@ -916,7 +954,11 @@ mod tests {
             acceleration_max_rad_s2: 2.0,
             jerk_max_rad_s3: 100.0,
         };
-        assert!(r.to_stream().unwrap().check_limits(&[limit, limit]).is_ok());
+        assert!(r
+            .to_stream()
+            .unwrap()
+            .check_limits(&[limit, limit], ANY_END)
+            .is_ok());
         r.knots[3].q[0] += 1e-3;
         let v = refusal(&r, limit);
         assert_eq!(
@@ -956,7 +998,11 @@ mod tests {
         );
         assert!(v.value > 1.575 && v.value <= 1.875 && v.limit == 1.5, "{v}");
         limit.velocity_max_rad_s = 1.9;
-        assert!(r.to_stream().unwrap().check_limits(&[limit, limit]).is_ok());
+        assert!(r
+            .to_stream()
+            .unwrap()
+            .check_limits(&[limit, limit], ANY_END)
+            .is_ok());
         // A segment 2 % over the limit on average, 3.75 % at its middle, is
         // within the controller's 5 % and passes the host too.
         let moving = |t_s: f64, q0: f64| KnotRecord {
@@ -974,7 +1020,7 @@ mod tests {
         assert!(over
             .to_stream()
             .unwrap()
-            .check_limits(&[limit, limit])
+            .check_limits(&[limit, limit], ANY_END)
             .is_ok());
     }
 
@@ -986,18 +1032,8 @@ mod tests {
         // The last knot jumps by 0.5 rad: 60 rad/s on average since knot 3.
         r.knots[4].q[0] = 0.9;
         let t = r.to_stream().unwrap();
-        let limit = JointLimit {
-            position_min_rad: -1.0,
-            position_max_rad: 1.0,
-            // 18.75 rad/s in the middle of the record's segments.
-            velocity_max_rad_s: 20.0,
-            // The records' knots are at rest, so each 10 ms segment
-            // accelerates hard (≈ 5,800 rad/s² for 0.1 rad): not what
-            // these tests look at.
-            acceleration_max_rad_s2: 1.0e5,
-            jerk_max_rad_s3: 100.0,
-        };
-        let v = t.check_limits(&[limit, limit]).unwrap_err();
+        let limit = record_limit();
+        let v = t.check_limits(&[limit, limit], REST_RAD_S).unwrap_err();
         assert_eq!(
             (v.knot, v.joint, v.quantity),
             (4, 0, "mean velocity since the previous knot")
@@ -1017,6 +1053,39 @@ mod tests {
         }
         .to_stream()
         .unwrap();
-        assert!(slow.check_limits(&[exact, exact]).is_ok());
+        // (It ends moving, so the end-at-rest check is waived here.)
+        assert!(slow.check_limits(&[exact, exact], ANY_END).is_ok());
+    }
+
+    #[test]
+    fn a_trajectory_that_ends_moving_is_refused_before_anything_is_sent() {
+        let limit = record_limit();
+        let mut r = record();
+        assert!(r
+            .to_stream()
+            .unwrap()
+            .check_limits(&[limit, limit], REST_RAD_S)
+            .is_ok());
+        // Joint 1 still turns at 0.02 rad/s at the last knot: twice the
+        // controller's at-rest speed.
+        r.knots[2].qd = Some(vec![0.0, 0.02]);
+        let t = r.to_stream().unwrap();
+        let v = t.check_limits(&[limit, limit], REST_RAD_S).unwrap_err();
+        assert_eq!((v.knot, v.joint), (2, 1), "{v}");
+        assert!(v.quantity.contains("last knot"), "{v}");
+        assert!(
+            (v.value - 0.02).abs() < 1e-6 && (v.limit - 0.01).abs() < 1e-6,
+            "{v}"
+        );
+        // Within the controller's figure it passes.
+        assert!(t.check_limits(&[limit, limit], 0.03).is_ok());
+        // Knots without speeds (linear) end wherever they end.
+        let mut lin = t.clone();
+        lin.interpolation = Interpolation::Linear;
+        for k in &mut lin.knots {
+            k.qd_rad_s.clear();
+            k.qdd_rad_s2.clear();
+        }
+        assert!(lin.check_limits(&[limit, limit], REST_RAD_S).is_ok());
     }
 }

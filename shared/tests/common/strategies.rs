@@ -270,9 +270,10 @@ pub fn controller_message() -> impl Strategy<Value = ControllerMessage> {
             any::<u32>(),
             any::<u16>(),
             vec(limit(), 0..=MAX_JOINTS),
-            any::<u16>()
+            any::<u16>(),
+            finite()
         )
-            .prop_map(|(host_nonce, pv, dof, sp, cap, limits, mfl)| {
+            .prop_map(|(host_nonce, pv, dof, sp, cap, limits, mfl, rest)| {
                 ControllerMessage::Welcome {
                     host_nonce,
                     capabilities: Capabilities {
@@ -282,6 +283,7 @@ pub fn controller_message() -> impl Strategy<Value = ControllerMessage> {
                         knot_capacity: cap,
                         limits: limits.into_iter().collect(),
                         max_frame_len: mfl,
+                        stopped_velocity_rad_s: rest,
                     },
                 }
             }),
