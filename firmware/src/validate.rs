@@ -5,16 +5,12 @@
 //! names the knot, the joint, the value and the limit.
 
 use ballista_shared::error::{ErrorCode, Reject};
-use ballista_shared::segment::{segment_acceleration_bound, segment_peak_acceleration, SegmentEnd};
+use ballista_shared::segment::{
+    segment_acceleration_bound, segment_extremes, segment_peak_acceleration, SegmentEnd,
+};
 use ballista_shared::units::{Interpolation, JointLimit, Knot};
 
 use crate::buffer::StoredKnot;
-use crate::interpolate::sample_segment;
-use crate::setpoint::JointState;
-
-/// Interior points at which a cubic or quintic segment is checked, evenly
-/// spaced (a fixed count: a bounded loop at ingestion, never in the tick).
-pub(crate) const SEGMENT_CHECK_POINTS: usize = 7;
 
 /// Relative excess over the velocity limit tolerated inside a segment: the
 /// Hermite interpolant of knots sampled from a limit-saturating plan
@@ -268,74 +264,87 @@ pub(crate) fn check_knot(
     Ok(())
 }
 
-/// Samples the cubic or quintic segment from `p` to `knot` at
-/// [`SEGMENT_CHECK_POINTS`] interior points: positions must stay within the
-/// limits, speeds within them plus [`SEGMENT_VELOCITY_TOLERANCE`]. Then the
-/// segment's exact peak acceleration must stay within
-/// [`segment_acceleration_bound`]. (Knots that each respect the limits can
-/// still ask for a jump between them.)
+/// Holds the cubic or quintic segment from `p` to `knot` to the limits:
+/// its exact lowest and highest position within the position limits, its
+/// exact fastest speed within the velocity limit plus
+/// [`SEGMENT_VELOCITY_TOLERANCE`], and its exact peak acceleration within
+/// [`segment_acceleration_bound`] (`ballista_shared::segment`). Knots that
+/// each respect the limits can still ask for a jump between them.
+///
+/// Positions between knots may pass a limit by what f32 cannot resolve
+/// (`SegmentExtremes::q_rounding_rad`, a few units in the last place): a
+/// segment that comes to rest at a limit has a stationary point at its end,
+/// where the rounded polynomial may sit that far beyond it. The knots
+/// themselves are held to the limits exactly.
 fn check_segment(
     rules: &KnotRules<'_>,
     index: u32,
     knot: &Knot,
     p: &Previous,
 ) -> Result<(), Reject> {
-    let k0 = StoredKnot {
-        t_us: p.t_us,
-        q: p.q,
-        qd: p.qd,
-        qdd: p.qdd,
-    };
-    let k1 = StoredKnot::from_knot(
-        knot,
-        rules.interpolation.has_velocity(),
-        rules.interpolation.has_acceleration(),
-    );
+    let has_v = rules.interpolation.has_velocity();
+    let has_a = rules.interpolation.has_acceleration();
     let dt_s = knot.t_us.saturating_sub(p.t_us) as f32 * 1e-6;
-    let mut at = JointState::default();
-    for i in 1..=SEGMENT_CHECK_POINTS {
-        let tau_s = dt_s * i as f32 / (SEGMENT_CHECK_POINTS + 1) as f32;
-        sample_segment(rules.interpolation, &k0, &k1, tau_s, rules.dof, &mut at);
-        let joints = rules.limits.iter().zip(at.q.iter().zip(&at.qd));
-        for (j, (limit, (&q, &v))) in joints.enumerate().take(rules.dof) {
-            let reject = |code, value, limit| Reject::at(code, index, j as u8, value, limit);
-            if !(q.is_finite() && v.is_finite()) {
-                return Err(reject(ErrorCode::NonFinite, q, f32::NAN));
-            }
-            if q < limit.position_min_rad {
-                return Err(reject(ErrorCode::PositionLimit, q, limit.position_min_rad));
-            }
-            if q > limit.position_max_rad {
-                return Err(reject(ErrorCode::PositionLimit, q, limit.position_max_rad));
-            }
-            let v_max = limit.velocity_max_rad_s * (1.0 + SEGMENT_VELOCITY_TOLERANCE);
-            if v.abs() > v_max {
-                return Err(reject(
-                    ErrorCode::VelocityLimit,
-                    v,
-                    limit.velocity_max_rad_s,
-                ));
-            }
-        }
-    }
-    let ends = k0.q.iter().zip(&k0.qd).zip(&k0.qdd);
-    let ends = ends.zip(k1.q.iter().zip(&k1.qd).zip(&k1.qdd));
-    for (j, (limit, (((&q0, &v0), &a0), ((&q1, &v1), &a1)))) in
-        rules.limits.iter().zip(ends).enumerate().take(rules.dof)
+    let previous = p.q.iter().zip(&p.qd).zip(&p.qdd);
+    for (j, (limit, ((&q0, &v0), &a0))) in rules
+        .limits
+        .iter()
+        .zip(previous)
+        .enumerate()
+        .take(rules.dof)
     {
-        let end = |q_rad, qd_rad_s, qdd_rad_s2| SegmentEnd {
-            q_rad,
-            qd_rad_s,
-            qdd_rad_s2,
+        let reject = |code, value, limit| Reject::at(code, index, j as u8, value, limit);
+        let field = |values: &[f32], present: bool| {
+            if present {
+                values.get(j).copied().unwrap_or(0.0)
+            } else {
+                0.0
+            }
         };
-        let peak =
-            segment_peak_acceleration(rules.interpolation, dt_s, end(q0, v0, a0), end(q1, v1, a1));
-        let bound = segment_acceleration_bound(limit.acceleration_max_rad_s2, dt_s, q0, q1);
+        let k0 = SegmentEnd {
+            q_rad: q0,
+            qd_rad_s: v0,
+            qdd_rad_s2: a0,
+        };
+        let k1 = SegmentEnd {
+            q_rad: knot.q_rad.get(j).copied().unwrap_or(0.0),
+            qd_rad_s: field(&knot.qd_rad_s, has_v),
+            qdd_rad_s2: field(&knot.qdd_rad_s2, has_a),
+        };
+        let x = segment_extremes(rules.interpolation, dt_s, k0, k1);
+        let finite = [x.q_min_rad, x.q_max_rad, x.qd_peak_rad_s, x.q_rounding_rad];
+        if !finite.iter().all(|v| v.is_finite()) {
+            return Err(reject(ErrorCode::NonFinite, x.q_max_rad, f32::NAN));
+        }
+        let slack = x.q_rounding_rad;
+        if x.q_min_rad < limit.position_min_rad - slack {
+            return Err(reject(
+                ErrorCode::PositionLimit,
+                x.q_min_rad,
+                limit.position_min_rad,
+            ));
+        }
+        if x.q_max_rad > limit.position_max_rad + slack {
+            return Err(reject(
+                ErrorCode::PositionLimit,
+                x.q_max_rad,
+                limit.position_max_rad,
+            ));
+        }
+        let v_max = limit.velocity_max_rad_s * (1.0 + SEGMENT_VELOCITY_TOLERANCE);
+        if x.qd_peak_rad_s.abs() > v_max {
+            return Err(reject(
+                ErrorCode::VelocityLimit,
+                x.qd_peak_rad_s,
+                limit.velocity_max_rad_s,
+            ));
+        }
+        let peak = segment_peak_acceleration(rules.interpolation, dt_s, k0, k1);
+        let bound =
+            segment_acceleration_bound(limit.acceleration_max_rad_s2, dt_s, k0.q_rad, k1.q_rad);
         if peak.is_nan() || peak > bound {
-            return Err(Reject::at(
+            return Err(reject(
                 ErrorCode::AccelerationLimit,
-                index,
-                j as u8,
                 peak,
                 limit.acceleration_max_rad_s2,
             ));

@@ -6,9 +6,9 @@
 mod common;
 
 use ballista_firmware::{ControllerConfig, Executor};
-use ballista_shared::error::ErrorCode;
+use ballista_shared::error::{ErrorCode, Reject};
 use ballista_shared::message::{Event, HostMessage, Phase, StartTime};
-use ballista_shared::units::{Interpolation, Knot};
+use ballista_shared::units::{joint_vector, Interpolation, Knot};
 use common::*;
 
 /// Minimum-jerk rest-to-rest move: a quintic in time, so quintic Hermite
@@ -677,4 +677,97 @@ fn a_telemetry_period_beyond_a_minute_is_refused_and_changes_nothing() {
     };
     exec.handle(0, HostMessage::Configure(config), 500).unwrap();
     assert_eq!(exec.config().telemetry_period_us, 60_000_000);
+}
+
+/// One quintic segment of 0.5 s on joint 0, from HOME with speed `v0_rad_s`
+/// and acceleration `a0_rad_s2` to `dp_rad` further at rest; the other
+/// joints stay at HOME.
+fn one_segment(v0_rad_s: f32, a0_rad_s2: f32, dp_rad: f32) -> Vec<Knot> {
+    let rest = joint_vector(&[0.0; 6]);
+    let mut k0 = Knot {
+        t_us: 0,
+        q_rad: joint_vector(&HOME),
+        qd_rad_s: rest.clone(),
+        qdd_rad_s2: rest.clone(),
+    };
+    k0.qd_rad_s[0] = v0_rad_s;
+    k0.qdd_rad_s2[0] = a0_rad_s2;
+    let mut k1 = Knot {
+        t_us: 500_000,
+        q_rad: joint_vector(&HOME),
+        qd_rad_s: rest.clone(),
+        qdd_rad_s2: rest,
+    };
+    k1.q_rad[0] += dp_rad;
+    vec![k0, k1]
+}
+
+/// Sends `knots` to an executor idle at HOME under `config`.
+fn send_under(config: ControllerConfig, knots: &[Knot]) -> Result<(), Reject> {
+    let mut exec = Executor::new(config);
+    let mut plant = Plant::at(&HOME);
+    step(&mut exec, &mut plant, 0);
+    send(&mut exec, header(9, Interpolation::Quintic), knots, 1000)
+}
+
+#[test]
+fn a_position_overshoot_between_sample_points_is_refused_at_its_peak() {
+    // Leaving at 0.6 rad/s and −4 rad/s², ending 0.15 rad lower at rest:
+    // the segment rises to 30.40 mrad above HOME at s = 0.186 of it; at the
+    // eighths of the segment (where the check used to sample) it reaches
+    // only 26.90 mrad. With the limit at 28.5 mrad, sampling passed it.
+    let knots = one_segment(0.6, -4.0, -0.15);
+    let mut config = ControllerConfig::ur5e_default();
+    config.limits[0].position_max_rad = HOME[0] + 0.0285;
+    let r = send_under(config.clone(), &knots).unwrap_err();
+    assert_eq!(
+        (r.code, r.knot, r.joint),
+        (ErrorCode::PositionLimit, Some(1), Some(0))
+    );
+    assert!((r.value - 0.030_400).abs() < 2e-6, "{r:?}");
+    assert_eq!(r.limit, HOME[0] + 0.0285);
+    // Above the peak, it passes.
+    config.limits[0].position_max_rad = HOME[0] + 0.0305;
+    assert_eq!(send_under(config, &knots), Ok(()));
+}
+
+#[test]
+fn a_speed_peak_between_sample_points_is_refused_at_its_peak() {
+    // Leaving at −0.1 rad/s and 7 rad/s², back at the start at rest: the
+    // speed peaks at 0.17429 rad/s at s = 0.183; at the eighths only
+    // 0.15293. A limit of 0.155 rad/s (0.16275 with the 5 % allowance)
+    // passed the sampled check.
+    let knots = one_segment(-0.1, 7.0, 0.0);
+    let mut config = ControllerConfig::ur5e_default();
+    config.limits[0].velocity_max_rad_s = 0.155;
+    let r = send_under(config.clone(), &knots).unwrap_err();
+    assert_eq!(
+        (r.code, r.knot, r.joint),
+        (ErrorCode::VelocityLimit, Some(1), Some(0))
+    );
+    assert!((r.value - 0.174_286).abs() < 2e-5, "{r:?}");
+    // A limit whose 5 % allowance covers the peak passes.
+    config.limits[0].velocity_max_rad_s = 0.167;
+    assert_eq!(send_under(config, &knots), Ok(()));
+}
+
+#[test]
+fn a_segment_that_comes_to_rest_at_a_position_limit_is_accepted() {
+    // Two seconds from HOME to 1 rad further, at rest at the limit, in two
+    // 1 s segments: the end is a stationary point exactly at the limit,
+    // where the f32 polynomial may round a unit beyond it.
+    let amp = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let knots = sampled(
+        min_jerk(amp, 2.0),
+        2_000_000,
+        1_000_000,
+        Interpolation::Quintic,
+    );
+    let mut config = ControllerConfig::ur5e_default();
+    config.limits[0].position_max_rad = knots.last().unwrap().q_rad[0];
+    assert_eq!(send_under(config.clone(), &knots), Ok(()));
+    // A hair lower and the last knot itself is over it.
+    config.limits[0].position_max_rad -= 1e-4;
+    let r = send_under(config, &knots).unwrap_err();
+    assert_eq!((r.code, r.knot), (ErrorCode::PositionLimit, Some(2)));
 }

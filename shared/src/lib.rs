@@ -11,7 +11,8 @@
 //! - [`session`]: handshake, session ownership, watchdog.
 //! - [`clock`]: controller clock offset and drift estimation.
 //! - [`stats`]: link counters.
-//! - [`segment`]: the peak acceleration of a segment between knots, and its bound.
+//! - [`segment`]: the extremes of a segment between knots (position, speed,
+//!   acceleration), and the acceleration bound.
 #![no_std]
 
 pub mod clock;

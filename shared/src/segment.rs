@@ -1,11 +1,13 @@
-//! The peak acceleration of the Hermite segment the controller runs between
-//! two knots, and the acceleration bound it is held to.
+//! The extremes of the Hermite segment the controller runs between two
+//! knots: its peak acceleration and the bound it is held to, and its
+//! lowest and highest position and fastest speed.
 //!
 //! Both sides use these: the controller refuses a knot whose segment asks
-//! for more (`AccelerationLimit`), and the host checks a trajectory the same
-//! way before it sends anything, so the two agree to the bit.
+//! for more (`PositionLimit`, `VelocityLimit`, `AccelerationLimit`), and the
+//! host checks a trajectory the same way before it sends anything, so the
+//! two agree to the bit.
 //!
-//! Accelerations are in path time (before speed scaling), rad/s².
+//! Derivatives are in path time (before speed scaling): rad/s, rad/s².
 
 use crate::units::Interpolation;
 
@@ -69,30 +71,226 @@ pub fn segment_peak_acceleration(
             let acc = |s: f32| 2.0 * a0 + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5));
             let mut worst = k0.qdd_rad_s2.abs().max(k1.qdd_rad_s2.abs());
             // Jerk ∝ 10c5·s² + 4c4·s + c3: its roots in (0, 1).
-            let (a, b, c) = (10.0 * c5, 4.0 * c4, c3);
-            let mut check = |s: f32| {
-                if s > 0.0 && s < 1.0 {
-                    worst = worst.max(acc(s).abs() * inv_t2);
-                }
-            };
-            if a == 0.0 {
-                if b != 0.0 {
-                    check(-c / b);
-                }
-            } else {
-                let disc = b * b - 4.0 * a * c;
-                if disc >= 0.0 {
-                    // The numerically stable pair of roots.
-                    let r = libm::sqrtf(disc);
-                    let q = -0.5 * (b + if b < 0.0 { -r } else { r });
-                    check(q / a);
-                    if q != 0.0 {
-                        check(c / q);
-                    }
-                }
+            let (roots, n) = quadratic_roots_in_unit(10.0 * c5, 4.0 * c4, c3);
+            for &s in &roots[..n] {
+                worst = worst.max(acc(s).abs() * inv_t2);
             }
             worst
         }
+    }
+}
+
+/// Where one joint's segment goes: its lowest and highest position and its
+/// fastest speed, over the whole segment, ends included.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentExtremes {
+    /// Lowest position, rad.
+    pub q_min_rad: f32,
+    /// Highest position, rad.
+    pub q_max_rad: f32,
+    /// The speed of largest magnitude, signed, rad/s.
+    pub qd_peak_rad_s: f32,
+    /// What the f32 evaluation of the segment's positions cannot resolve,
+    /// rad: 4 units in the last place of the largest term (the start
+    /// position and each coefficient). A segment that comes to rest at a
+    /// limit has a stationary point at its end, where the rounded
+    /// polynomial may sit this far beyond it.
+    pub q_rounding_rad: f32,
+}
+
+/// Bisection steps for one root of a monotone stretch, before one Newton
+/// step: the bracket shrinks to 2⁻¹⁰ of the segment, and the Newton step
+/// from there (kept inside the bracket) squares the error. At a root of the
+/// derivative the value is stationary, so its error is second order again.
+const ROOT_BISECTIONS: usize = 10;
+
+/// A polynomial in normalized time s ∈ [0, 1], coefficients from s⁰ up.
+type Poly = [f32; 6];
+
+fn eval(c: &Poly, s: f32) -> f32 {
+    c.iter().rev().fold(0.0, |acc, &ci| acc * s + ci)
+}
+
+fn derivative(c: &Poly) -> Poly {
+    let mut d = [0.0; 6];
+    for (i, di) in d.iter_mut().enumerate().take(5) {
+        *di = (i + 1) as f32 * c[i + 1];
+    }
+    d
+}
+
+/// Roots in (0, 1) of `a·s² + b·s + c`, ascending; the rest of the array is
+/// padding past the count.
+fn quadratic_roots_in_unit(a: f32, b: f32, c: f32) -> ([f32; 2], usize) {
+    let mut roots = [0.0f32; 2];
+    let mut n = 0;
+    let mut push = |s: f32| {
+        if s > 0.0 && s < 1.0 && n < 2 {
+            roots[n] = s;
+            n += 1;
+        }
+    };
+    if a == 0.0 {
+        if b != 0.0 {
+            push(-c / b);
+        }
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if disc >= 0.0 {
+            // The numerically stable pair of roots.
+            let r = libm::sqrtf(disc);
+            let q = -0.5 * (b + if b < 0.0 { -r } else { r });
+            push(q / a);
+            if q != 0.0 {
+                push(c / q);
+            }
+        }
+    }
+    if n == 2 && roots[1] < roots[0] {
+        roots.swap(0, 1);
+    }
+    (roots, n)
+}
+
+/// Roots in (0, 1) of `f`, which is monotone between consecutive `splits`
+/// (ascending, inside (0, 1)); `df` is its derivative. Each stretch whose
+/// ends differ in sign is bisected [`ROOT_BISECTIONS`] times and finished
+/// with one Newton step inside the bracket, so at most `splits.len() + 1`
+/// roots, ascending, in a fixed number of steps.
+fn roots_between(f: &Poly, df: &Poly, splits: &[f32], out: &mut [f32; 4]) -> usize {
+    let mut n = 0;
+    let mut a = 0.0f32;
+    let mut fa = eval(f, a);
+    for &b in splits.iter().chain(core::iter::once(&1.0)).take(4) {
+        let fb = eval(f, b);
+        if b < 1.0 && fb == 0.0 {
+            out[n] = b;
+            n += 1;
+        } else if (fa < 0.0 && fb > 0.0) || (fa > 0.0 && fb < 0.0) {
+            let (mut lo, mut hi, rising) = (a, b, fb > 0.0);
+            for _ in 0..ROOT_BISECTIONS {
+                let mid = 0.5 * (lo + hi);
+                if (eval(f, mid) > 0.0) == rising {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            let mid = 0.5 * (lo + hi);
+            let slope = eval(df, mid);
+            let newton = mid - eval(f, mid) / slope;
+            // A flat or wild step (near a double root) keeps the midpoint.
+            out[n] = if newton >= lo && newton <= hi {
+                newton
+            } else {
+                mid
+            };
+            n += 1;
+        }
+        a = b;
+        fa = fb;
+    }
+    n
+}
+
+/// The lowest and highest position and the fastest speed of one joint's
+/// segment of `duration_s` from `k0` to `k1`, found from the polynomial's
+/// stationary points:
+///
+/// - the speed's extremes lie at the ends or where the acceleration
+///   vanishes; the acceleration is monotone between the roots of the jerk
+///   (a quadratic, in closed form), so each of its roots is bracketed and
+///   bisected;
+/// - the position's extremes lie at the ends or where the speed vanishes,
+///   bracketed by the acceleration's roots.
+///
+/// Every loop is bounded (at most 3 roots of the acceleration and 4 of the
+/// speed, 10 bisection steps and one Newton step each). Linear segments run at constant
+/// speed between their ends. Returns NaN fields for a non-positive or
+/// non-finite duration.
+pub fn segment_extremes(
+    interpolation: Interpolation,
+    duration_s: f32,
+    k0: SegmentEnd,
+    k1: SegmentEnd,
+) -> SegmentExtremes {
+    if !(duration_s > 0.0 && duration_s.is_finite()) {
+        return SegmentExtremes {
+            q_min_rad: f32::NAN,
+            q_max_rad: f32::NAN,
+            qd_peak_rad_s: f32::NAN,
+            q_rounding_rad: f32::NAN,
+        };
+    }
+    let t = duration_s;
+    let dp = k1.q_rad - k0.q_rad;
+    let (v0, v1) = (k0.qd_rad_s * t, k1.qd_rad_s * t);
+    // Position relative to k0, in normalized time.
+    let rel: Poly = match interpolation {
+        Interpolation::Linear => [0.0, dp, 0.0, 0.0, 0.0, 0.0],
+        Interpolation::Cubic => [
+            0.0,
+            v0,
+            3.0 * dp - 2.0 * v0 - v1,
+            -2.0 * dp + v0 + v1,
+            0.0,
+            0.0,
+        ],
+        Interpolation::Quintic => {
+            let (a0, a1) = (0.5 * k0.qdd_rad_s2 * t * t, 0.5 * k1.qdd_rad_s2 * t * t);
+            [
+                0.0,
+                v0,
+                a0,
+                10.0 * dp - 6.0 * v0 - 4.0 * v1 - 3.0 * a0 + a1,
+                -15.0 * dp + 8.0 * v0 + 7.0 * v1 + 3.0 * a0 - 2.0 * a1,
+                6.0 * dp - 3.0 * (v0 + v1) - a0 + a1,
+            ]
+        }
+    };
+    let vel = derivative(&rel);
+    let acc = derivative(&vel);
+    let jerk = derivative(&acc);
+    // The jerk is at most quadratic.
+    let (jerk_roots, nj) = quadratic_roots_in_unit(jerk[2], jerk[1], jerk[0]);
+    let mut acc_roots = [0.0f32; 4];
+    let na = roots_between(&acc, &jerk, &jerk_roots[..nj], &mut acc_roots);
+    let mut vel_roots = [0.0f32; 4];
+    let nv = roots_between(&vel, &acc, &acc_roots[..na.min(3)], &mut vel_roots);
+
+    let (q_end0, q_end1) = (k0.q_rad, k1.q_rad);
+    let mut q_min = q_end0.min(q_end1);
+    let mut q_max = q_end0.max(q_end1);
+    for &s in &vel_roots[..nv] {
+        let q = k0.q_rad + eval(&rel, s);
+        q_min = q_min.min(q);
+        q_max = q_max.max(q);
+    }
+    let inv_t = 1.0 / t;
+    let mut qd_peak = match interpolation {
+        Interpolation::Linear => dp * inv_t,
+        _ => {
+            if k1.qd_rad_s.abs() > k0.qd_rad_s.abs() {
+                k1.qd_rad_s
+            } else {
+                k0.qd_rad_s
+            }
+        }
+    };
+    if interpolation != Interpolation::Linear {
+        for &s in &acc_roots[..na] {
+            let v = eval(&vel, s) * inv_t;
+            if v.abs() > qd_peak.abs() {
+                qd_peak = v;
+            }
+        }
+    }
+    let terms = rel.iter().fold(k0.q_rad.abs(), |acc, c| acc + c.abs());
+    SegmentExtremes {
+        q_min_rad: q_min,
+        q_max_rad: q_max,
+        qd_peak_rad_s: qd_peak,
+        q_rounding_rad: 4.0 * f32::EPSILON * terms,
     }
 }
 
@@ -259,8 +457,178 @@ mod tests {
         }
     }
 
+    /// Position and speed of the cubic or quintic through both ends, in f64
+    /// on a fine grid (coefficients solved from the end conditions by hand,
+    /// in path time): (lowest q, highest q, largest |q̇|).
+    fn dense_extremes(
+        interpolation: Interpolation,
+        t: f64,
+        k0: SegmentEnd,
+        k1: SegmentEnd,
+    ) -> (f64, f64, f64) {
+        let (p0, v0, a0) = (k0.q_rad as f64, k0.qd_rad_s as f64, k0.qdd_rad_s2 as f64);
+        let (p1, v1, a1) = (k1.q_rad as f64, k1.qd_rad_s as f64, k1.qdd_rad_s2 as f64);
+        let h = p1 - p0;
+        // q(τ) = p0 + v0·τ + Σ cᵢ τⁱ, i = 2..=5.
+        let c = match interpolation {
+            Interpolation::Quintic => [
+                a0 / 2.0,
+                (20.0 * h - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t * t)
+                    / (2.0 * t.powi(3)),
+                (-30.0 * h + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1) * t * t)
+                    / (2.0 * t.powi(4)),
+                (12.0 * h - 6.0 * (v1 + v0) * t + (a1 - a0) * t * t) / (2.0 * t.powi(5)),
+            ],
+            _ => [
+                (3.0 * h - (2.0 * v0 + v1) * t) / (t * t),
+                (-2.0 * h + (v0 + v1) * t) / t.powi(3),
+                0.0,
+                0.0,
+            ],
+        };
+        let (mut lo, mut hi, mut fast) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for i in 0..=20_000 {
+            let tau = t * i as f64 / 20_000.0;
+            let q = p0
+                + v0 * tau
+                + c[0] * tau.powi(2)
+                + c[1] * tau.powi(3)
+                + c[2] * tau.powi(4)
+                + c[3] * tau.powi(5);
+            let v = v0
+                + 2.0 * c[0] * tau
+                + 3.0 * c[1] * tau.powi(2)
+                + 4.0 * c[2] * tau.powi(3)
+                + 5.0 * c[3] * tau.powi(4);
+            lo = lo.min(q);
+            hi = hi.max(q);
+            fast = fast.max(v.abs());
+        }
+        (lo, hi, fast)
+    }
+
+    #[test]
+    fn rest_to_rest_extremes_are_the_closed_form() {
+        // Minimum-jerk step h in T: no overshoot, peak speed 15h/(8T) in
+        // the middle; the cubic's 3h/(2T).
+        let (h, t) = (0.3f32, 0.5f32);
+        let (k0, k1) = (end(1.0, 0.0, 0.0), end(1.0 + h, 0.0, 0.0));
+        let x = segment_extremes(Interpolation::Quintic, t, k0, k1);
+        assert_eq!((x.q_min_rad, x.q_max_rad), (1.0, 1.0 + h));
+        assert!(
+            (x.qd_peak_rad_s - 15.0 * h / (8.0 * t)).abs() < 1e-5,
+            "{x:?}"
+        );
+        let x = segment_extremes(Interpolation::Cubic, t, k0, k1);
+        assert!((x.qd_peak_rad_s - 1.5 * h / t).abs() < 1e-5, "{x:?}");
+        let x = segment_extremes(Interpolation::Linear, t, k0, k1);
+        assert!((x.qd_peak_rad_s - h / t).abs() < 1e-5, "{x:?}");
+        // Downhill: the peak speed keeps its sign.
+        let x = segment_extremes(Interpolation::Quintic, t, k1, k0);
+        assert!(
+            (x.qd_peak_rad_s + 15.0 * h / (8.0 * t)).abs() < 1e-5,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn an_overshoot_between_knots_is_found() {
+        // Both ends at 0.5 rad, leaving and arriving at +1 rad/s over 0.4 s:
+        // the segment rises above the ends, then dips below them (the
+        // cubic to 0.5385 and 0.4615 rad).
+        let (k0, k1) = (end(0.5, 1.0, 0.0), end(0.5, 1.0, 0.0));
+        for i in [Interpolation::Cubic, Interpolation::Quintic] {
+            let x = segment_extremes(i, 0.4, k0, k1);
+            let (lo, hi, fast) = dense_extremes(i, 0.4, k0, k1);
+            assert!(hi > 0.52 && lo < 0.48, "{i:?}: the test shape overshoots");
+            assert!(
+                (x.q_max_rad as f64 - hi).abs() < 1e-6,
+                "{i:?}: {x:?} vs {hi}"
+            );
+            assert!(
+                (x.q_min_rad as f64 - lo).abs() < 1e-6,
+                "{i:?}: {x:?} vs {lo}"
+            );
+            assert!(
+                (x.qd_peak_rad_s.abs() as f64 - fast).abs() < 1e-5,
+                "{i:?}: {x:?} vs {fast}"
+            );
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+        /// Any segment: the extremes agree with the dense f64 evaluation
+        /// within what f32 inputs and arithmetic resolve, and none is missed.
+        #[test]
+        fn the_extremes_match_a_dense_evaluation_for_any_segment(
+            q in proptest::array::uniform2(-6.0f32..6.0), v in proptest::array::uniform2(-3.0f32..3.0),
+            a in proptest::array::uniform2(-20.0f32..20.0), t_us in 500u32..2_000_000,
+            quintic in proptest::bool::ANY,
+        ) {
+            let i = if quintic { Interpolation::Quintic } else { Interpolation::Cubic };
+            let t = t_us as f32 * 1e-6;
+            let (k0, k1) = (end(q[0], v[0], a[0]), end(q[1], v[1], a[1]));
+            let x = segment_extremes(i, t, k0, k1);
+            let (lo, hi, fast) = dense_extremes(i, t as f64, k0, k1);
+            let t = t as f64;
+            // f32 rounding: of positions, relative to |q| and the terms that
+            // make up the coefficients; of speeds, the same over T.
+            let q_scale = q[0].abs().max(q[1].abs()) as f64
+                + (v[0].abs() + v[1].abs()) as f64 * t
+                + (a[0].abs() + a[1].abs()) as f64 * t * t;
+            let q_tol = 4e-6 * q_scale + 1e-9;
+            let v_tol = 2e-5 * q_scale / t + 1e-6;
+            proptest::prop_assert!((x.q_max_rad as f64 - hi).abs() <= q_tol, "{:?}: {:?} vs {}", i, x, hi);
+            proptest::prop_assert!((x.q_min_rad as f64 - lo).abs() <= q_tol, "{:?}: {:?} vs {}", i, x, lo);
+            proptest::prop_assert!((x.qd_peak_rad_s.abs() as f64 - fast).abs() <= v_tol, "{:?}: {:?} vs {}", i, x, fast);
+        }
+    }
+
+    #[test]
+    fn a_segment_at_rest_at_its_highest_end_is_within_the_rounding_allowance() {
+        // Segments arriving at rest at q1 without passing it (checked in
+        // f64): the f32 extremes may put the top a unit or so above q1,
+        // never beyond `q_rounding_rad`. Seeded xorshift inputs.
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (mut monotone, mut above, mut worst) = (0, 0, 0.0f32);
+        for _ in 0..20_000 {
+            let q1 = -6.0 + 12.0 * uniform();
+            let t = 0.0005 + 2.0 * uniform();
+            let v0 = 3.0 * uniform();
+            let a1 = -20.0 * uniform();
+            let q0 = q1 - v0 * t * (0.3 + 0.7 * uniform());
+            let a0 = -2.0 * uniform();
+            let (k0, k1) = (end(q0, v0, a0), end(q1, 0.0, a1));
+            let (_, top, _) = dense_extremes(Interpolation::Quintic, t as f64, k0, k1);
+            if top > q1 as f64 {
+                continue;
+            }
+            monotone += 1;
+            let x = segment_extremes(Interpolation::Quintic, t, k0, k1);
+            if x.q_max_rad > q1 {
+                above += 1;
+                worst = worst.max((x.q_max_rad - q1) / x.q_rounding_rad);
+            }
+        }
+        assert!(monotone > 10_000, "{monotone}");
+        // Without the allowance some would be refused.
+        assert!(above > 0);
+        assert!(worst <= 1.0, "{worst} of the allowance");
+    }
+
     #[test]
     fn a_bad_duration_gives_nan() {
+        let k = end(0.0, 0.0, 0.0);
+        let x = segment_extremes(Interpolation::Quintic, -1.0, k, k);
+        assert!(x.q_min_rad.is_nan() && x.q_max_rad.is_nan() && x.qd_peak_rad_s.is_nan());
         let k = end(0.0, 0.0, 0.0);
         assert!(segment_peak_acceleration(Interpolation::Quintic, 0.0, k, k).is_nan());
         assert!(segment_peak_acceleration(Interpolation::Cubic, f32::NAN, k, k).is_nan());

@@ -546,8 +546,9 @@ impl StreamTrajectory {
     /// (a corrupt position late in a file is found before anything moves).
     /// Then it runs the controller's own knot checks
     /// ([`ballista_firmware::KnotValidator`]), so the segments between the
-    /// knots are held to the controller's bounds (positions and speeds at 7
-    /// points, the exact peak acceleration) in the same f32 arithmetic: no
+    /// knots are held to the controller's bounds (the segment's exact
+    /// extremes of position, speed and acceleration) in the same f32
+    /// arithmetic: no
     /// knot the controller would refuse mid-stream is sent. Last, the last
     /// knot of a cubic or quintic trajectory must be at rest, every joint
     /// within `stopped_velocity_rad_s` (the controller's figure, from its
@@ -996,7 +997,8 @@ mod tests {
             (v.knot, v.joint, v.quantity),
             (1, 0, "velocity between this knot and the previous one")
         );
-        assert!(v.value > 1.575 && v.value <= 1.875 && v.limit == 1.5, "{v}");
+        // The segment's exact peak, at its middle.
+        assert!((v.value - 1.875).abs() < 1e-5 && v.limit == 1.5, "{v}");
         limit.velocity_max_rad_s = 1.9;
         assert!(r
             .to_stream()
