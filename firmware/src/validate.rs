@@ -271,11 +271,12 @@ pub(crate) fn check_knot(
 /// [`segment_acceleration_bound`] (`ballista_shared::segment`). Knots that
 /// each respect the limits can still ask for a jump between them.
 ///
-/// Positions between knots may pass a limit by what f32 cannot resolve
-/// (`SegmentExtremes::q_rounding_rad`, a few units in the last place): a
-/// segment that comes to rest at a limit has a stationary point at its end,
-/// where the rounded polynomial may sit that far beyond it. The knots
-/// themselves are held to the limits exactly.
+/// Positions between knots are held to the limits by the extremes the
+/// segment reaches for certain (`SegmentExtremes::q_min_certain_rad`,
+/// `q_max_certain_rad`: each computed extreme less what its f32 evaluation
+/// cannot resolve there): a segment that comes to rest at a limit has a
+/// stationary point at its end, where the rounded polynomial may sit a unit
+/// beyond it. The knots themselves are held to the limits exactly.
 fn check_segment(
     rules: &KnotRules<'_>,
     index: u32,
@@ -312,19 +313,24 @@ fn check_segment(
             qdd_rad_s2: field(&knot.qdd_rad_s2, has_a),
         };
         let x = segment_extremes(rules.interpolation, dt_s, k0, k1);
-        let finite = [x.q_min_rad, x.q_max_rad, x.qd_peak_rad_s, x.q_rounding_rad];
+        let finite = [
+            x.q_min_certain_rad,
+            x.q_max_certain_rad,
+            x.q_min_rad,
+            x.q_max_rad,
+            x.qd_peak_rad_s,
+        ];
         if !finite.iter().all(|v| v.is_finite()) {
             return Err(reject(ErrorCode::NonFinite, x.q_max_rad, f32::NAN));
         }
-        let slack = x.q_rounding_rad;
-        if x.q_min_rad < limit.position_min_rad - slack {
+        if x.q_min_certain_rad < limit.position_min_rad {
             return Err(reject(
                 ErrorCode::PositionLimit,
                 x.q_min_rad,
                 limit.position_min_rad,
             ));
         }
-        if x.q_max_rad > limit.position_max_rad + slack {
+        if x.q_max_certain_rad > limit.position_max_rad {
             return Err(reject(
                 ErrorCode::PositionLimit,
                 x.q_max_rad,

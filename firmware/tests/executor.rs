@@ -683,6 +683,11 @@ fn a_telemetry_period_beyond_a_minute_is_refused_and_changes_nothing() {
 /// and acceleration `a0_rad_s2` to `dp_rad` further at rest; the other
 /// joints stay at HOME.
 fn one_segment(v0_rad_s: f32, a0_rad_s2: f32, dp_rad: f32) -> Vec<Knot> {
+    segment_on(0, 500_000, v0_rad_s, a0_rad_s2, dp_rad)
+}
+
+/// One quintic segment of `t_us` on `joint`, as [`one_segment`].
+fn segment_on(joint: usize, t_us: u32, v0_rad_s: f32, a0_rad_s2: f32, dp_rad: f32) -> Vec<Knot> {
     let rest = joint_vector(&[0.0; 6]);
     let mut k0 = Knot {
         t_us: 0,
@@ -690,15 +695,15 @@ fn one_segment(v0_rad_s: f32, a0_rad_s2: f32, dp_rad: f32) -> Vec<Knot> {
         qd_rad_s: rest.clone(),
         qdd_rad_s2: rest.clone(),
     };
-    k0.qd_rad_s[0] = v0_rad_s;
-    k0.qdd_rad_s2[0] = a0_rad_s2;
+    k0.qd_rad_s[joint] = v0_rad_s;
+    k0.qdd_rad_s2[joint] = a0_rad_s2;
     let mut k1 = Knot {
-        t_us: 500_000,
+        t_us,
         q_rad: joint_vector(&HOME),
         qd_rad_s: rest.clone(),
         qdd_rad_s2: rest,
     };
-    k1.q_rad[0] += dp_rad;
+    k1.q_rad[joint] += dp_rad;
     vec![k0, k1]
 }
 
@@ -754,8 +759,8 @@ fn a_speed_peak_between_sample_points_is_refused_at_its_peak() {
 #[test]
 fn a_segment_that_comes_to_rest_at_a_position_limit_is_accepted() {
     // Two seconds from HOME to 1 rad further, at rest at the limit, in two
-    // 1 s segments: the end is a stationary point exactly at the limit,
-    // where the f32 polynomial may round a unit beyond it.
+    // 1 s segments: the end is a stationary point exactly at the limit
+    // (evaluated from that end, so no rounding puts it beyond).
     let amp = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     let knots = sampled(
         min_jerk(amp, 2.0),
@@ -770,4 +775,25 @@ fn a_segment_that_comes_to_rest_at_a_position_limit_is_accepted() {
     config.limits[0].position_max_rad -= 1e-4;
     let r = send_under(config, &knots).unwrap_err();
     assert_eq!((r.code, r.knot), (ErrorCode::PositionLimit, Some(2)));
+}
+
+#[test]
+fn a_small_real_overshoot_on_a_long_segment_is_refused() {
+    // Four seconds from HOME on joint 1, leaving at −0.02 rad/s and
+    // +4 rad/s² for 3 rad further at rest: the segment first dips
+    // 50.1 µrad below its start, at 5 ms. With the lower limit at the
+    // start that is a real excursion beyond it, which an allowance sized
+    // from the whole segment's terms (78 µrad) would have let through.
+    let knots = segment_on(1, 4_000_000, -0.02, 4.0, 3.0);
+    let mut config = ControllerConfig::ur5e_default();
+    config.limits[1].position_min_rad = HOME[1];
+    let r = send_under(config.clone(), &knots).unwrap_err();
+    assert_eq!(
+        (r.code, r.knot, r.joint),
+        (ErrorCode::PositionLimit, Some(1), Some(1))
+    );
+    assert!((r.value - (HOME[1] - 50.13e-6)).abs() < 1e-6, "{r:?}");
+    // With room for the dip it passes.
+    config.limits[1].position_min_rad = HOME[1] - 60e-6;
+    assert_eq!(send_under(config, &knots), Ok(()));
 }
