@@ -5,13 +5,17 @@
 //! `handle` takes what arrives from the link and either applies it whole or
 //! refuses it whole; `tick` runs once per servo period, allocates nothing and
 //! has no panic path (no indexing, no unwrap, saturating time arithmetic).
+//! A knot message can also be taken in three steps, `prepare_knots`,
+//! [`KnotIntake::check`] and `commit_knots`, so that a board's tick can run
+//! between them while the knots are checked.
 
 use ballista_shared::error::{ErrorCode, Reject};
 use ballista_shared::message::{
     Config, Event, FaultKind, HostMessage, Phase, StartTime, Telemetry, TrajectoryHeader,
 };
 use ballista_shared::units::{
-    GripperState, Interpolation, JointVector, Knot, ReleaseEvent, ReleaseMode, MAX_JOINTS,
+    GripperState, Interpolation, JointLimits, JointVector, Knot, ReleaseEvent, ReleaseMode,
+    MAX_JOINTS,
 };
 use heapless::{Deque, Vec};
 
@@ -73,6 +77,89 @@ impl Track {
 enum Which {
     Active,
     Pending,
+}
+
+/// Where the first knot of a message must join, checked with it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Join {
+    /// The message does not hold knot 0: the previous knot joins it.
+    NotFirst,
+    /// Knot 0 within `tol_q` (and `tol_qd`, if set) of `target`: the held
+    /// command, or the replaced trajectory at the switch.
+    To {
+        target: JointState,
+        tol_q: f32,
+        tol_qd: Option<f32>,
+    },
+    /// A replacement with no running trajectory to join.
+    NoTrajectory,
+}
+
+/// A `TrajectoryKnots` message's check, taken apart so that a board's tick
+/// can preempt it: [`Executor::prepare_knots`] copies what the check needs,
+/// [`KnotIntake::check`] runs it without the executor (the long part: every
+/// segment's extremes), and [`Executor::commit_knots`] buffers the knots or
+/// refuses them whole.
+#[derive(Clone, Debug)]
+pub struct KnotIntake {
+    epoch: u32,
+    which: Which,
+    trajectory_id: u32,
+    first_index: u32,
+    count: usize,
+    dof: usize,
+    limits: JointLimits,
+    interpolation: Interpolation,
+    min_segment_us: u32,
+    last: Option<Previous>,
+    join: Join,
+}
+
+impl KnotIntake {
+    /// Runs the controller's checks on the message's knots: each knot's
+    /// values, the segment into it, and knot 0's join. Reads nothing of the
+    /// executor; the first refusal names the knot, joint and limit.
+    pub fn check(&self, knots: &[Knot]) -> Result<(), Reject> {
+        let rules = KnotRules {
+            dof: self.dof,
+            limits: &self.limits,
+            interpolation: self.interpolation,
+            min_segment_us: self.min_segment_us,
+        };
+        let mut validator = KnotValidator::resume(rules, self.last, self.first_index);
+        for knot in knots {
+            let index = validator.index();
+            validator.check(knot)?;
+            if index == 0 {
+                match self.join {
+                    Join::NotFirst => {}
+                    Join::To {
+                        target,
+                        tol_q,
+                        tol_qd,
+                    } => continuity(knot, &target, tol_q, tol_qd)?,
+                    Join::NoTrajectory => return Err(Reject::new(ErrorCode::Discontinuous)),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The trajectory the knots are for.
+    pub fn trajectory_id(&self) -> u32 {
+        self.trajectory_id
+    }
+}
+
+/// Why [`Executor::commit_knots`] buffered nothing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CommitError {
+    /// The check refused a knot: the trajectory is dropped.
+    Refused(Reject),
+    /// The executor changed since the check was prepared (a trajectory
+    /// began, ended, was dropped or took over): nothing changed; prepare
+    /// and check again.
+    Stale,
 }
 
 /// How the executor is stopping.
@@ -161,6 +248,9 @@ pub struct Executor {
     telemetry_every: u32,
     telemetry_countdown: u32,
     stats: ExecutorStats,
+    /// Changes whenever a trajectory begins, is dropped or takes over: a
+    /// knot check prepared before the change is stale.
+    epoch: u32,
 }
 
 impl Executor {
@@ -205,6 +295,7 @@ impl Executor {
             telemetry_every,
             telemetry_countdown: telemetry_every,
             stats: ExecutorStats::default(),
+            epoch: 0,
         })
     }
 
@@ -435,6 +526,7 @@ impl Executor {
                 self.active = Some(track);
                 self.pending = None;
                 self.phase = Phase::Armed;
+                self.epoch = self.epoch.wrapping_add(1);
                 Ok(())
             }
             (Phase::Running, Some(replace_at_us)) => {
@@ -460,6 +552,7 @@ impl Executor {
                     });
                 }
                 self.pending = Some(track);
+                self.epoch = self.epoch.wrapping_add(1);
                 Ok(())
             }
             _ => Err(Reject::new(ErrorCode::Busy)),
@@ -487,7 +580,31 @@ impl Executor {
         knots: &Vec<Knot, MAX_KNOTS_PER_MESSAGE>,
         now_us: u64,
     ) -> Result<(), Reject> {
-        let (which, mut track) = self.receiving(id)?;
+        let intake = self.prepare_knots(id, first_index, knots.len())?;
+        let checked = intake.check(knots);
+        match self.commit_knots(&intake, checked, knots, now_us) {
+            Ok(()) => Ok(()),
+            Err(CommitError::Refused(reject)) => Err(reject),
+            // Nothing ran between the two steps.
+            Err(CommitError::Stale) => Err(Reject::new(ErrorCode::Busy)),
+        }
+    }
+
+    /// The first of the three steps of taking a `TrajectoryKnots` message
+    /// of `count` knots for trajectory `id` from `first_index`: copies what
+    /// checking them needs (the trajectory's last knot, the limits, where
+    /// knot 0 must join), or refuses the message at once (unknown
+    /// trajectory, knots out of order, no room). Short: a board whose tick
+    /// preempts ingestion runs it under its lock, then [`KnotIntake::check`]
+    /// without the lock, then [`Executor::commit_knots`] under it again.
+    /// Changes nothing.
+    pub fn prepare_knots(
+        &self,
+        id: u32,
+        first_index: u32,
+        count: usize,
+    ) -> Result<KnotIntake, Reject> {
+        let (which, track) = self.receiving(id)?;
         if first_index != track.received {
             return Err(Reject {
                 knot: Some(first_index),
@@ -496,16 +613,90 @@ impl Executor {
                 ..Reject::new(ErrorCode::KnotOutOfOrder)
             });
         }
-        if knots.len() > self.buffer.free() {
+        if count > self.buffer.free() {
             return Err(Reject {
-                value: knots.len() as f32,
+                value: count as f32,
                 limit: self.buffer.free() as f32,
                 ..Reject::new(ErrorCode::BufferFull)
             });
         }
-        if let Err(reject) = self.check_knots(which, &track, first_index, knots) {
+        let join = match which {
+            _ if first_index != 0 => Join::NotFirst,
+            Which::Active => Join::To {
+                target: self.cmd,
+                tol_q: self.config.start_tolerance_rad,
+                tol_qd: None,
+            },
+            // A replacement joins the running trajectory at its switch.
+            Which::Pending => match self.active {
+                None => Join::NoTrajectory,
+                Some(active) => {
+                    let at_q16 = u64::from(track.replace_at_us.unwrap_or(0)) << Q16;
+                    let mut joined = JointState::default();
+                    sample_at(
+                        &self.buffer,
+                        active.in_buffer,
+                        active.interpolation,
+                        at_q16,
+                        self.dof,
+                        &mut joined,
+                    );
+                    Join::To {
+                        target: joined,
+                        tol_q: self.config.replace_tolerance_rad,
+                        tol_qd: track
+                            .interpolation
+                            .has_velocity()
+                            .then_some(self.config.replace_velocity_tolerance_rad_s),
+                    }
+                }
+            },
+        };
+        Ok(KnotIntake {
+            epoch: self.epoch,
+            which,
+            trajectory_id: id,
+            first_index,
+            count,
+            dof: self.dof,
+            limits: self.config.limits.clone(),
+            interpolation: track.interpolation,
+            min_segment_us: min_segment_us(self.config.servo_period_us),
+            last: track.last,
+            join,
+        })
+    }
+
+    /// The last step of taking a knot message: buffers `knots` if `checked`
+    /// (the result of [`KnotIntake::check`] on them) is `Ok`, or drops the
+    /// trajectory and returns the refusal (a replacement quietly; the
+    /// active trajectory with a controlled stop if it moves). If anything
+    /// the check relied on changed since [`Executor::prepare_knots`] (the
+    /// trajectory began, ended, was dropped or took over), it changes
+    /// nothing and returns [`CommitError::Stale`]: prepare and check again.
+    pub fn commit_knots(
+        &mut self,
+        intake: &KnotIntake,
+        checked: Result<(), Reject>,
+        knots: &[Knot],
+        now_us: u64,
+    ) -> Result<(), CommitError> {
+        let current = self
+            .receiving(intake.trajectory_id)
+            .ok()
+            .filter(|(which, track)| {
+                self.epoch == intake.epoch
+                    && *which == intake.which
+                    && track.received == intake.first_index
+                    && knots.len() == intake.count
+                    && knots.len() <= self.buffer.free()
+            });
+        let Some((which, mut track)) = current else {
+            return Err(CommitError::Stale);
+        };
+        if let Err(reject) = checked {
             self.drop_track(which, now_us);
-            return Err(reject);
+            return Err(CommitError::Refused(reject));
         }
         let use_qd = track.interpolation.has_velocity();
         let use_qdd = track.interpolation.has_acceleration();
@@ -534,51 +725,6 @@ impl Executor {
             interpolation,
             min_segment_us: min_segment_us(self.config.servo_period_us),
         }
-    }
-
-    fn check_knots(
-        &mut self,
-        which: Which,
-        track: &Track,
-        first_index: u32,
-        knots: &[Knot],
-    ) -> Result<(), Reject> {
-        let mut validator = KnotValidator::resume(
-            self.knot_rules(track.interpolation),
-            track.last,
-            first_index,
-        );
-        for knot in knots {
-            let index = validator.index();
-            validator.check(knot)?;
-            if index == 0 {
-                let (target, tol_q, tol_qd) = match which {
-                    Which::Active => (self.cmd, self.config.start_tolerance_rad, None),
-                    Which::Pending => {
-                        let Some(active) = self.active else {
-                            return Err(Reject::new(ErrorCode::Discontinuous));
-                        };
-                        let at_q16 = u64::from(track.replace_at_us.unwrap_or(0)) << Q16;
-                        let mut joined = JointState::default();
-                        sample_at(
-                            &self.buffer,
-                            active.in_buffer,
-                            active.interpolation,
-                            at_q16,
-                            self.dof,
-                            &mut joined,
-                        );
-                        let tol_qd = track
-                            .interpolation
-                            .has_velocity()
-                            .then_some(self.config.replace_velocity_tolerance_rad_s);
-                        (joined, self.config.replace_tolerance_rad, tol_qd)
-                    }
-                };
-                continuity(knot, &target, tol_q, tol_qd)?;
-            }
-        }
-        Ok(())
     }
 
     fn end(&mut self, id: u32, knot_count: u32, now_us: u64) -> Result<(), Reject> {
@@ -718,6 +864,7 @@ impl Executor {
     /// Drops one trajectory: a replacement quietly; the active one before it
     /// moves quietly, while it moves with a controlled stop.
     fn drop_track(&mut self, which: Which, now_us: u64) {
+        self.epoch = self.epoch.wrapping_add(1);
         match which {
             Which::Pending => {
                 let keep = self.active.map_or(0, |a| a.in_buffer);
@@ -733,6 +880,7 @@ impl Executor {
 
     /// Forgets every trajectory and enters `phase` holding the command.
     fn drop_all(&mut self, phase: Phase) {
+        self.epoch = self.epoch.wrapping_add(1);
         self.buffer.clear();
         self.active = None;
         self.pending = None;
@@ -1003,6 +1151,7 @@ impl Executor {
         let scale_q16 = u64::from(self.scale.current_q16).max(1);
         self.active = Some(pending);
         self.pending = None;
+        self.epoch = self.epoch.wrapping_add(1);
         self.begin_running(now_us.saturating_sub(rest_q16 / scale_q16), rest_q16);
     }
 

@@ -11,7 +11,8 @@
 //! - `release`: the throw release trigger (timed, sub-tick; or tolerance).
 //! - `stop`: jerk-limited controlled stops (Ruckig).
 //! - [`executor`]: lifecycle, monitors and the tick.
-//! - [`controller`]: executor plus session, bytes in and out.
+//! - [`controller`]: executor plus link side (session, messages), bytes in
+//!   and out; [`Link`] alone for a board that ticks from its interrupt.
 //!
 //! The tick allocates nothing and has no panic path; the Ruckig stop planner
 //! allocates its buffers once, at init (boards provide a fixed static heap).
@@ -43,8 +44,8 @@ pub use config::{
     ConfigError, ControllerConfig, DEFAULT_SERVO_PERIOD_US, DEFAULT_STOPPED_VELOCITY_RAD_S,
     KNOT_CAPACITY,
 };
-pub use controller::Controller;
-pub use executor::{Executor, ExecutorStats};
+pub use controller::{Controller, ExecutorAccess, Link};
+pub use executor::{CommitError, Executor, ExecutorStats, KnotIntake};
 pub use setpoint::{Measured, Setpoint};
 pub use validate::{min_segment_us, KnotValidator, SEGMENT_VELOCITY_TOLERANCE};
 

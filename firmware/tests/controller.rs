@@ -6,7 +6,9 @@
 
 mod common;
 
-use ballista_firmware::{Controller, ControllerConfig, Measured, Setpoint};
+use ballista_firmware::{
+    Controller, ControllerConfig, Executor, ExecutorAccess, Link, Measured, Setpoint,
+};
 use ballista_shared::error::ErrorCode;
 use ballista_shared::link::LinkConfig;
 use ballista_shared::message::{ControllerMessage, Event, HostMessage, Phase};
@@ -108,6 +110,52 @@ impl Bench {
     }
 }
 
+/// The streamed throw of these tests: `TrajectoryBegin` and `ReleaseArm`
+/// for trajectory `id`, and its 301 knots (more than the buffer holds, so
+/// credit must pace the host). The release is timed for 0.9 s, 12 ms lead.
+fn throw(id: u32) -> ([HostMessage; 2], Vec<Knot>) {
+    let f = rest_to_rest(HOME64, [1.0, -0.5, 0.8, 0.4, -0.3, 0.6], 1.5);
+    let knots = sampled(&f, 1_500_000, 5_000, Interpolation::Quintic);
+    let q_r: Vec<f32> = f(0.9).iter().map(|x| x[0] as f32).collect();
+    let release = release(900_000, &q_r, 0.05, 12_000, ReleaseMode::Timed);
+    let messages = [
+        HostMessage::TrajectoryBegin(header(id, Interpolation::Quintic)),
+        HostMessage::ReleaseArm {
+            trajectory_id: id,
+            release,
+        },
+    ];
+    (messages, knots)
+}
+
+/// The throw `id` started, fired its release at exactly its instant and
+/// completed, without an underrun.
+fn assert_thrown(events: &[&Event], id: u32) {
+    let t0 = events
+        .iter()
+        .find_map(|e| match e {
+            Event::TrajectoryStarted {
+                trajectory_id,
+                controller_time_us,
+            } if *trajectory_id == id => Some(*controller_time_us),
+            _ => None,
+        })
+        .expect("started");
+    let fired = events.iter().find_map(|e| match e {
+        Event::ReleaseFired {
+            trajectory_id,
+            controller_time_us,
+            ..
+        } if *trajectory_id == id => Some(*controller_time_us),
+        _ => None,
+    });
+    assert_eq!(fired, Some(t0 + 900_000 - 12_000));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, Event::TrajectoryDone { trajectory_id, .. } if *trajectory_id == id)));
+    assert!(!events.iter().any(|e| matches!(e, Event::Underrun { .. })));
+}
+
 #[test]
 fn handshake_then_a_streamed_throw_reports_release_and_done() {
     let mut b = Bench::new();
@@ -122,56 +170,15 @@ fn handshake_then_a_streamed_throw_reports_release_and_done() {
         caps.stopped_velocity_rad_s,
         ControllerConfig::ur5e_default().stopped_velocity_rad_s
     );
-    let f = rest_to_rest(HOME64, [1.0, -0.5, 0.8, 0.4, -0.3, 0.6], 1.5);
-    // 301 knots: more than the buffer, so credit must pace the host.
-    let knots = sampled(&f, 1_500_000, 5_000, Interpolation::Quintic);
-    b.host
-        .send(
-            HostMessage::TrajectoryBegin(header(21, Interpolation::Quintic)),
-            0,
-        )
-        .unwrap();
-    let q_r: Vec<f32> = f(0.9).iter().map(|x| x[0] as f32).collect();
-    let rel = release(900_000, &q_r, 0.05, 12_000, ReleaseMode::Timed);
-    b.host
-        .send(
-            HostMessage::ReleaseArm {
-                trajectory_id: 21,
-                release: rel,
-            },
-            0,
-        )
-        .unwrap();
+    let (messages, knots) = throw(21);
+    for m in messages {
+        b.host.send(m, 0).unwrap();
+    }
     b.stream(21, &knots);
     for _ in 0..2500 {
         b.tick(true);
     }
-    let events = b.events();
-    let started = events.iter().find_map(|e| match e {
-        Event::TrajectoryStarted {
-            trajectory_id: 21,
-            controller_time_us,
-        } => Some(*controller_time_us),
-        _ => None,
-    });
-    let t0 = started.expect("started");
-    let fired = events.iter().find_map(|e| match e {
-        Event::ReleaseFired {
-            trajectory_id: 21,
-            controller_time_us,
-            ..
-        } => Some(*controller_time_us),
-        _ => None,
-    });
-    assert_eq!(fired, Some(t0 + 900_000 - 12_000));
-    assert!(events.iter().any(|e| matches!(
-        e,
-        Event::TrajectoryDone {
-            trajectory_id: 21,
-            ..
-        }
-    )));
-    assert!(!events.iter().any(|e| matches!(e, Event::Underrun { .. })));
+    assert_thrown(&b.events(), 21);
     assert!(b
         .received
         .iter()
@@ -290,4 +297,134 @@ fn configure_changes_the_watchdog_and_the_telemetry_rate() {
             .any(|m| matches!(m, ControllerMessage::Telemetry(_))),
         "telemetry off"
     );
+}
+
+/// The executor as a board's main loop reaches it when the tick runs from
+/// the timer interrupt: every short hold of the executor takes `HOLD_US`
+/// of time, and the ticks that came due run before it, so they fall
+/// between a knot message's look-up, check and commit.
+struct Preempted {
+    exec: Executor,
+    plant: Plant,
+    now_us: u64,
+    next_tick_us: u64,
+    in_receive: bool,
+    ticks_in_receive: u32,
+}
+
+/// Time one hold of the executor takes in [`Preempted`], µs.
+const HOLD_US: u64 = 350;
+
+impl Preempted {
+    fn run_due_ticks(&mut self) {
+        while self.next_tick_us <= self.now_us {
+            let sp = self.exec.tick(self.next_tick_us, &self.plant.measured());
+            self.plant.follow(&sp);
+            self.next_tick_us += PERIOD_US;
+            self.ticks_in_receive += u32::from(self.in_receive);
+        }
+    }
+}
+
+impl ExecutorAccess for Preempted {
+    fn with<R>(&mut self, f: impl FnOnce(&mut Executor) -> R) -> R {
+        self.now_us += HOLD_US;
+        self.run_due_ticks();
+        f(&mut self.exec)
+    }
+}
+
+#[test]
+fn a_throw_streamed_while_ticks_preempt_ingestion_fires_and_completes_as_planned() {
+    let mut p = Preempted {
+        exec: Executor::new(ControllerConfig::ur5e_default()),
+        plant: Plant::at(&HOME),
+        now_us: 0,
+        next_tick_us: 0,
+        in_receive: false,
+        ticks_in_receive: 0,
+    };
+    let mut link = Link::new(&ControllerConfig::ur5e_default());
+    let mut host = HostSession::new(0xBA12, 50_000, LinkConfig::default());
+    let mut received = Vec::new();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    // One pass of a board's main loop: bytes in (ticks preempt them), the
+    // link's poll, bytes out; then idle to the next tick.
+    let mut pass = |p: &mut Preempted, host: &mut HostSession, link: &mut Link| {
+        while let Some(n) = host.poll_transmit(p.now_us, &mut buf) {
+            p.in_receive = true;
+            let now_us = p.now_us;
+            link.receive(p, &buf[..n], now_us);
+            p.in_receive = false;
+        }
+        let now_us = p.now_us;
+        link.poll(p, now_us);
+        while let Some(n) = link.poll_transmit(p, now_us, &mut buf) {
+            let mut rest = &buf[..n];
+            while !rest.is_empty() {
+                let (used, event) = host.receive(rest, now_us);
+                rest = &rest[used..];
+                if let Some(HostEvent::Message(m)) = event {
+                    received.push(m);
+                }
+            }
+        }
+        p.now_us = p.now_us.max(p.next_tick_us);
+        p.run_due_ticks();
+    };
+    host.connect().unwrap();
+    for _ in 0..20 {
+        pass(&mut p, &mut host, &mut link);
+    }
+    assert!(host.capabilities().is_some(), "handshake completes");
+    let (messages, knots) = throw(31);
+    for m in messages {
+        host.send(m, 0).unwrap();
+    }
+    let mut sent = 0;
+    while sent < knots.len() {
+        let n = usize::from(host.link().knot_window())
+            .min(4)
+            .min(knots.len() - sent);
+        if n > 0 && host.link().unacked_len() < 16 {
+            let msg = HostMessage::TrajectoryKnots {
+                trajectory_id: 31,
+                first_index: sent as u32,
+                knots: heapless::Vec::from_slice(&knots[sent..sent + n]).unwrap(),
+            };
+            host.send(msg, n as u16).unwrap();
+            sent += n;
+        } else {
+            pass(&mut p, &mut host, &mut link);
+        }
+    }
+    host.send(
+        HostMessage::TrajectoryEnd {
+            trajectory_id: 31,
+            knot_count: sent as u32,
+        },
+        0,
+    )
+    .unwrap();
+    for _ in 0..2500 {
+        pass(&mut p, &mut host, &mut link);
+    }
+    // Ticks ran inside receive calls, between the steps of knot intake.
+    assert!(p.ticks_in_receive > 50, "{}", p.ticks_in_receive);
+    assert!(
+        !received
+            .iter()
+            .any(|m| matches!(m, ControllerMessage::Rejected { .. })),
+        "nothing refused"
+    );
+    let events: Vec<&Event> = received
+        .iter()
+        .filter_map(|m| match m {
+            ControllerMessage::Event(e) => Some(e),
+            _ => None,
+        })
+        .collect();
+    assert_thrown(&events, 31);
+    assert_eq!(p.exec.phase(), Phase::Idle);
+    assert_eq!(p.exec.stats().trajectories_done, 1);
 }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use ballista_firmware::{ControllerConfig, Executor};
+use ballista_firmware::{CommitError, ControllerConfig, Executor};
 use ballista_shared::error::{ErrorCode, Reject};
 use ballista_shared::message::{Event, HostMessage, Phase, StartTime};
 use ballista_shared::units::{joint_vector, Interpolation, Knot};
@@ -887,4 +887,191 @@ fn a_speed_step_in_a_segment_shorter_than_half_a_servo_period_is_refused() {
         send(&mut exec, header(33, Interpolation::Linear), &linear, 4000),
         Ok(())
     );
+}
+
+// ----------------------------------------------------------------------
+// Knot intake in three steps (a board's tick preempts the check)
+// ----------------------------------------------------------------------
+
+/// A trajectory of 301 knots being streamed: the first 256 fill the
+/// buffer, which starts it, and 30 ticks later it runs with 6 slots free
+/// (now 31 ms).
+fn streaming() -> (Executor, Plant, Vec<Knot>) {
+    let (mut exec, mut plant) = idle_executor();
+    let knots = sampled(min_jerk(AMP, 1.5), 1_500_000, 5_000, Interpolation::Quintic);
+    assert_eq!(knots.len(), 301);
+    exec.handle(
+        0,
+        HostMessage::TrajectoryBegin(header(7, Interpolation::Quintic)),
+        1000,
+    )
+    .unwrap();
+    send_knots(&mut exec, 7, &knots[..256], 0, 1000).unwrap();
+    for k in 1..=30 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    assert_eq!(exec.phase(), Phase::Running);
+    assert_eq!(exec.free_slots(), 5);
+    (exec, plant, knots)
+}
+
+#[test]
+fn ticks_between_a_knot_check_and_its_commit_keep_it_valid() {
+    let (mut exec, mut plant, knots) = streaming();
+    let intake = exec.prepare_knots(7, 256, 4).unwrap();
+    // Ticks that consume knots and move the arm meanwhile (what the
+    // board's SysTick does while its main loop checks).
+    for k in 31..=60 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    let free_before = exec.free_slots();
+    assert!(free_before > 5, "the ticks consumed knots");
+    let checked = intake.check(&knots[256..260]);
+    assert_eq!(checked, Ok(()));
+    exec.commit_knots(&intake, checked, &knots[256..260], 60 * PERIOD_US)
+        .unwrap();
+    assert_eq!(exec.free_slots(), free_before - 4);
+    // The rest arrives the usual way, as room frees, and the trajectory
+    // completes.
+    let mut k = 61;
+    let mut sent = 260;
+    while sent < knots.len() {
+        let n = 4.min(knots.len() - sent);
+        if usize::from(exec.free_slots()) >= n {
+            send_knots(
+                &mut exec,
+                7,
+                &knots[sent..sent + n],
+                sent as u32,
+                k * PERIOD_US,
+            )
+            .unwrap();
+            sent += n;
+        } else {
+            step(&mut exec, &mut plant, k * PERIOD_US);
+            k += 1;
+        }
+    }
+    exec.handle(
+        0,
+        HostMessage::TrajectoryEnd {
+            trajectory_id: 7,
+            knot_count: knots.len() as u32,
+        },
+        k * PERIOD_US,
+    )
+    .unwrap();
+    for k in k..1700 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    let ev = events(&mut exec);
+    assert!(
+        ev.iter().any(|e| matches!(
+            e,
+            Event::TrajectoryDone {
+                trajectory_id: 7,
+                ..
+            }
+        )),
+        "{ev:?}"
+    );
+    assert!(
+        !ev.iter().any(|e| matches!(e, Event::Underrun { .. })),
+        "{ev:?}"
+    );
+}
+
+#[test]
+fn a_knot_check_prepared_before_an_estop_commits_nothing_and_the_retry_is_refused() {
+    let (mut exec, _plant, knots) = streaming();
+    let intake = exec.prepare_knots(7, 256, 4).unwrap();
+    let checked = intake.check(&knots[256..260]);
+    assert_eq!(checked, Ok(()));
+    // An e-stop lands between the check and its commit: the trajectory is
+    // dropped.
+    exec.handle(0, HostMessage::EStop, 31 * PERIOD_US).unwrap();
+    let free = exec.free_slots();
+    assert_eq!(
+        exec.commit_knots(&intake, checked, &knots[256..260], 31 * PERIOD_US),
+        Err(CommitError::Stale)
+    );
+    assert_eq!(exec.free_slots(), free, "nothing buffered");
+    assert_eq!(exec.phase(), Phase::Faulted);
+    // Prepared again, the knots name a trajectory that is gone.
+    let again = exec.prepare_knots(7, 256, 4).unwrap_err();
+    assert_eq!(again.code, ErrorCode::UnknownTrajectory);
+}
+
+#[test]
+fn a_knot_check_prepared_for_a_trajectory_since_begun_again_is_stale() {
+    let (mut exec, mut plant) = idle_executor();
+    let knots = sampled(
+        min_jerk(AMP, 1.5),
+        1_500_000,
+        20_000,
+        Interpolation::Quintic,
+    );
+    let begin = |exec: &mut Executor| {
+        exec.handle(
+            0,
+            HostMessage::TrajectoryBegin(header(7, Interpolation::Quintic)),
+            2000,
+        )
+        .unwrap();
+        send_knots(exec, 7, &knots[..8], 0, 2000).unwrap();
+    };
+    begin(&mut exec);
+    let intake = exec.prepare_knots(7, 8, 4).unwrap();
+    // The armed trajectory is stopped and another with the same id begins
+    // and takes its first 8 knots: the same id, index and room, but not
+    // the trajectory the check was prepared for.
+    exec.handle(0, HostMessage::Stop, 2000).unwrap();
+    step(&mut exec, &mut plant, 2000);
+    begin(&mut exec);
+    let checked = intake.check(&knots[8..12]);
+    assert_eq!(checked, Ok(()));
+    assert_eq!(
+        exec.commit_knots(&intake, checked, &knots[8..12], 2000),
+        Err(CommitError::Stale)
+    );
+    // Prepared anew, the same knots go in.
+    let intake = exec.prepare_knots(7, 8, 4).unwrap();
+    let checked = intake.check(&knots[8..12]);
+    exec.commit_knots(&intake, checked, &knots[8..12], 2000)
+        .unwrap();
+}
+
+#[test]
+fn a_refused_knot_check_drops_the_trajectory_at_commit() {
+    let (mut exec, _plant, knots) = streaming();
+    let mut bad = knots[256..260].to_vec();
+    bad[2].qd_rad_s[3] = 9.0;
+    let intake = exec.prepare_knots(7, 256, 4).unwrap();
+    let checked = intake.check(&bad);
+    let reject = checked.unwrap_err();
+    assert_eq!((reject.knot, reject.joint), (Some(258), Some(3)));
+    assert_eq!(
+        exec.commit_knots(&intake, checked, &bad, 31 * PERIOD_US),
+        Err(CommitError::Refused(reject))
+    );
+    // Moving, so a controlled stop off the path; its knots are gone.
+    assert_eq!(exec.phase(), Phase::Stopping);
+    assert_eq!(exec.free_slots(), 256);
+}
+
+#[test]
+fn the_first_knot_is_checked_against_the_command_copied_at_prepare() {
+    let (mut exec, _plant) = idle_executor();
+    exec.handle(
+        0,
+        HostMessage::TrajectoryBegin(header(8, Interpolation::Quintic)),
+        1000,
+    )
+    .unwrap();
+    let mut far = knot(0, &HOME, &[0.0; 6], &[0.0; 6]);
+    far.q_rad[1] += 0.5;
+    let intake = exec.prepare_knots(8, 0, 1).unwrap();
+    let reject = intake.check(&[far]).unwrap_err();
+    assert_eq!(reject.code, ErrorCode::Discontinuous);
+    assert_eq!((reject.knot, reject.joint), (Some(0), Some(1)));
 }

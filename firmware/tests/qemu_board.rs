@@ -481,12 +481,18 @@ fn log_field(line: &str, name: &str) -> u64 {
         .unwrap()
 }
 
+/// The latest a tick may start after its SysTick, instructions (1 % of the
+/// 1 ms period at `-icount shift=0`): the main loop's longest hold of the
+/// executor, which masks the tick, measured at 360.
+const TICK_START_LATE_MAX_INSTRUCTIONS: u64 = 10_000;
+
 /// Instructions per servo tick on the board, measured in QEMU with one
 /// instruction per nanosecond of virtual time (`-icount shift=0`): the board
 /// reads SysTick (25 MHz, 40 ns per count) before and after each tick and
 /// logs the running sum. The same for each call that hands received bytes
-/// to the controller (decoding frames, checking and buffering their knots),
-/// and the latest a tick started after its SysTick. Slow (the emulated
+/// to the controller (decoding frames, checking and buffering their knots;
+/// wall time, the ticks that preempt the call included), and the latest a
+/// tick started after its SysTick. Slow (the emulated
 /// board runs several times slower than real time); run with `--ignored
 /// --nocapture` for BENCHMARKS.md.
 #[test]
@@ -518,10 +524,14 @@ fn qemu_board_tick_instruction_count() {
     let line = log_line(&mut host, start, "bench_receive ", Duration::from_secs(30));
     let field = |name: &str| log_field(&line, name);
     let calls = field("calls");
-    // The throw's 151 knots came in at least 38 frames. (That no receive
-    // call took a servo period follows from no overrun above: the counts
-    // are read modulo one period, so they cannot show it themselves.)
+    // The throw's 151 knots came in at least 38 frames.
     assert!(calls >= 38, "{line}");
+    // The tick preempts ingestion: it waits at most for a short hold of
+    // the executor, never for a receive call (≈ 57,000 instructions here).
+    assert!(
+        field("tick_start_late_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
+        "{line}"
+    );
     println!(
         "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions",
         field("counts") as f64 * 40.0 / calls as f64,
@@ -539,13 +549,18 @@ fn qemu_board_worst_knot_ingestion() {
     stream(&mut host, 43, &worst_knots(), None);
     let start = host.log_lines.len();
     let bench = log_line(&mut host, start, "bench ", Duration::from_secs(30));
-    // Every tick ran in its own period, so no receive call took one.
+    // Every tick ran in its own period.
     assert_eq!(log_field(&bench, "overruns"), 0, "{bench}");
     let line = log_line(&mut host, start, "bench_receive ", Duration::from_secs(30));
     let field = |name: &str| log_field(&line, name);
     let calls = field("calls");
     // The worst frames cost more than the throw's (≈ 57,000 instructions).
     assert!(field("max") > 2_000, "{line}");
+    // And no tick waited for one.
+    assert!(
+        field("tick_start_late_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
+        "{line}"
+    );
     println!(
         "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions",
         field("max") * 40,

@@ -1,10 +1,15 @@
 //! Ballista controller firmware for the Arm MPS2 AN500 FPGA image
 //! (Cortex-M7), as emulated by `qemu-system-arm -machine mps2-an500`.
 //!
-//! Everything Ballista-specific lives in `ballista-firmware`'s `Controller`;
-//! this crate is the board: startup, a fixed static heap for the stop
-//! planner, the SysTick servo tick, the CMSDK UARTs, the gripper output with
-//! its release one-shot, and (feature `sim-plant`) a simulated arm.
+//! Everything Ballista-specific lives in `ballista-firmware`'s `Executor`
+//! and `Link`; this crate is the board: startup, a fixed static heap for the
+//! stop planner, the SysTick servo tick, the CMSDK UARTs, the gripper output
+//! with its release one-shot, and (feature `sim-plant`) a simulated arm.
+//!
+//! The servo tick runs in the SysTick handler and preempts the main loop,
+//! which receives and sends bytes and checks knots. The main loop holds the
+//! executor only for short steps, with SysTick masked through BASEPRI; the
+//! release one-shot (Timer0) has the higher priority and is never masked.
 //!
 //! - UART0: the Ballista protocol (COBS frames).
 //! - UART1: a text log — boot, tick cost in SysTick counts, release timing.
@@ -20,20 +25,23 @@ mod gripper;
 mod plant;
 mod uart;
 
+use core::cell::UnsafeCell;
 use core::fmt::Write;
 use core::mem::MaybeUninit;
-use core::sync::atomic::{AtomicU32, Ordering};
+use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
 
-use ballista_firmware::{Controller, ControllerConfig};
+use ballista_firmware::{ControllerConfig, Executor, ExecutorAccess, Link};
 use ballista_shared::message::Phase;
 use ballista_shared::units::GripperState;
 use ballista_shared::MAX_FRAME_LEN;
-use cortex_m::peripheral::{syst::SystClkSource, NVIC, SYST};
+use cortex_m::peripheral::scb::SystemHandler;
+use cortex_m::peripheral::{syst::SystClkSource, NVIC, SCB, SYST};
+use cortex_m::register::{basepri, basepri_max};
 use cortex_m_rt::{entry, exception};
 use embedded_alloc::LlffHeap as Heap;
 
 use crate::plant::SimPlant;
-use crate::uart::{LogQueue, TxQueue, Uart};
+use crate::uart::{log_queue, LogQueue, LogWriter, TxQueue, Uart};
 
 /// Bus and SysTick clock of the MPS2 FPGA images, Hz.
 const SYSCLK_HZ: u32 = 25_000_000;
@@ -44,22 +52,97 @@ const COUNTS_PER_US: u32 = SYSCLK_HZ / 1_000_000;
 const HEAP_BYTES: usize = 20 * 1024;
 /// Bytes the link's transmit queue holds: four frames.
 const TX_QUEUE_BYTES: usize = 4 * MAX_FRAME_LEN;
-/// Text-log bytes the servo loop may queue ahead of the log UART (a release
-/// line is ≈ 80 bytes, the once-a-second bench lines ≈ 170 and 80).
+/// Text-log bytes queued ahead of the log UART (a release line is ≈ 80
+/// bytes, the once-a-second bench lines ≈ 170 and 110).
 const LOG_QUEUE_BYTES: usize = 512;
 /// The arm's pose at power-up, rad (a UR5e-like home).
 pub const HOME_RAD: [f32; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
+/// Cycles between two looks at an idle UART.
+const IDLE_POLL_CYCLES: u32 = 1_000;
+/// SysTick's exception priority: below Timer0 (0, the release one-shot),
+/// and the BASEPRI value with which the main loop masks the tick.
+const SYSTICK_PRIORITY: u8 = 0x80;
 
 #[global_allocator]
 static HEAP: Heap = Heap::empty();
 
-/// Servo ticks since boot (SysTick exceptions).
+/// SysTick exceptions since boot (servo ticks begun).
 static TICKS: AtomicU32 = AtomicU32::new(0);
+
+/// What the servo tick owns: the executor, the arm, the gripper output's
+/// release state, the clock and the tick's costs; and the text log, which
+/// both sides write.
+struct Servo {
+    executor: Executor,
+    arm: SimPlant,
+    period_us: u32,
+    /// Ticks handled; the controller's clock is this count × the period.
+    ticks_handled: u64,
+    /// Controller time of the last tick, µs.
+    now_us: u64,
+    /// The one-shot timer opens the gripper at this instant, µs: the
+    /// executor still reports it closed for ticks before then, which must
+    /// not close it again.
+    release_at_us: Option<u64>,
+    running: WorkCost,
+    idle: WorkCost,
+    /// Latest start of a tick after its SysTick, counts.
+    start_late_max: u32,
+    /// Ticks that ran into the next period.
+    overruns: u32,
+    logq: LogWriter,
+}
+
+/// The servo state, written once before SysTick is enabled; then used by
+/// the SysTick handler, and by the main loop only through [`with_servo`].
+struct ServoCell(UnsafeCell<MaybeUninit<Servo>>);
+
+// SAFETY: one core; the main loop reaches the cell only with SysTick, the
+// only other user, masked (`with_servo`).
+unsafe impl Sync for ServoCell {}
+
+static SERVO: ServoCell = ServoCell(UnsafeCell::new(MaybeUninit::uninit()));
+
+/// Runs `f` on the servo state from the main loop, SysTick masked (BASEPRI
+/// at its priority; Timer0 still fires). A tick due meanwhile starts when
+/// `f` returns: the latest start the board logs (`tick_start_late_max`)
+/// bounds how long any of these holds lasted.
+fn with_servo<R>(f: impl FnOnce(&mut Servo) -> R) -> R {
+    let old = basepri::read();
+    basepri_max::write(SYSTICK_PRIORITY);
+    compiler_fence(Ordering::SeqCst);
+    // SAFETY: SysTick is masked, and the state was written before its
+    // interrupt was enabled (`main`).
+    let r = f(unsafe { (*SERVO.0.get()).assume_init_mut() });
+    compiler_fence(Ordering::SeqCst);
+    // SAFETY: restores the main loop's own BASEPRI (0).
+    unsafe { basepri::write(old) };
+    r
+}
+
+/// The executor as the link side reaches it: through [`with_servo`].
+struct SharedExecutor;
+
+impl ExecutorAccess for SharedExecutor {
+    fn with<R>(&mut self, f: impl FnOnce(&mut Executor) -> R) -> R {
+        with_servo(|s| f(&mut s.executor))
+    }
+}
 
 #[exception]
 fn SysTick() {
-    TICKS.fetch_add(1, Ordering::Release);
+    let tick = TICKS.fetch_add(1, Ordering::AcqRel).wrapping_add(1);
+    let late = counts_into_tick();
+    // SAFETY: the main loop reaches the state only with SysTick masked, and
+    // it was written before this interrupt was enabled.
+    let servo = unsafe { (*SERVO.0.get()).assume_init_mut() };
+    servo.tick(tick, late);
 }
+
+/// UART0, the protocol link.
+const UART0: usize = 0x4000_4000;
+/// UART1, the text log.
+const UART1: usize = 0x4000_5000;
 
 #[exception]
 unsafe fn DefaultHandler(irqn: i16) {
@@ -68,9 +151,14 @@ unsafe fn DefaultHandler(irqn: i16) {
     }
 }
 
-/// SysTick counts elapsed since the current servo tick began.
+/// SysTick counts elapsed since the current servo tick began: the
+/// exception comes as the counter reaches 0, which it reads for one count
+/// before it reloads and counts down from the reload value.
 fn counts_into_tick() -> u32 {
-    SYST::get_reload().saturating_sub(SYST::get_current())
+    match SYST::get_current() {
+        0 => 0,
+        current => (SYST::get_reload() + 1).saturating_sub(current),
+    }
 }
 
 /// SysTick counts from `before` to `after`, two readings less than a period
@@ -83,13 +171,17 @@ fn counts_between(before: u32, after: u32) -> u32 {
     }
 }
 
-/// Hands received bytes to the controller and adds the SysTick counts the
-/// call took (decoding, checking and buffering what the bytes complete) to
-/// `cost`.
-fn receive_timed(controller: &mut Controller, bytes: &[u8], now_us: u64, cost: &mut WorkCost) {
-    let before = SYST::get_current();
-    controller.receive(bytes, now_us);
-    cost.add(counts_between(before, SYST::get_current()));
+/// SysTick counts since boot, from the main loop (where SysTick preempts):
+/// the tick count and the counter, read until the tick count holds still.
+fn counts_since_boot() -> u64 {
+    let per_tick = u64::from(SYST::get_reload()) + 1;
+    loop {
+        let ticks = TICKS.load(Ordering::Acquire);
+        let into = counts_into_tick();
+        if TICKS.load(Ordering::Acquire) == ticks && !SCB::is_pendst_pending() {
+            return u64::from(ticks) * per_tick + u64::from(into);
+        }
+    }
 }
 
 /// Cost in SysTick counts of a repeated piece of work (the ticks of one
@@ -109,10 +201,68 @@ impl WorkCost {
     }
 }
 
+impl Servo {
+    /// One servo period, in the SysTick handler: measure, tick, command the
+    /// arm and the gripper. `tick` counts SysTicks since boot; `late` is
+    /// how long after its SysTick the handler began, counts.
+    fn tick(&mut self, tick: u32, late: u32) {
+        self.start_late_max = self.start_late_max.max(late);
+        self.ticks_handled += 1;
+        let period_us = self.period_us;
+        let now_us = self.ticks_handled * u64::from(period_us);
+        self.now_us = now_us;
+        let measured = self.arm.measure();
+        let phase = self.executor.phase();
+        let before = SYST::get_current();
+        let setpoint = self.executor.tick(now_us, &measured);
+        let counts = counts_between(before, SYST::get_current());
+        match phase {
+            Phase::Running => self.running.add(counts),
+            Phase::Idle => self.idle.add(counts),
+            _ => {}
+        }
+        if let Some(at_us) = setpoint.release_at_us {
+            // Counts from this moment to the instant (which lies in the
+            // coming servo period); at least one, so a late one fires now.
+            let now_counts = self.ticks_handled * u64::from(period_us * COUNTS_PER_US)
+                + u64::from(counts_into_tick());
+            let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
+            gripper::arm_release(due.min(u64::from(u32::MAX)) as u32);
+            self.logq.line(format_args!(
+                "release armed now_counts={now_counts} due_counts={due} target_us={at_us}"
+            ));
+            self.release_at_us = Some(at_us);
+        } else if setpoint.gripper == GripperState::Open {
+            self.release_at_us = None;
+            gripper::set(GripperState::Open);
+        } else if self.release_at_us.is_some_and(|at| now_us <= at) {
+            // Armed for an instant inside this period: the timer owns the
+            // output until the executor reports it open.
+        } else {
+            self.release_at_us = None;
+            gripper::set(setpoint.gripper);
+        }
+        self.arm.step(&setpoint, period_us as f32 * 1e-6);
+        // A SysTick pending now came while this tick ran: it overran its
+        // period (and the next tick starts late).
+        if SCB::is_pendst_pending() {
+            self.overruns += 1;
+        }
+        if tick.is_multiple_of(1000) {
+            let dropped = self.logq.dropped_lines();
+            self.logq.line(format_args!(
+                "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={} log_dropped_lines={}",
+                self.running.count, self.running.counts, self.running.max, self.idle.count,
+                self.idle.counts, self.overruns, dropped
+            ));
+        }
+    }
+}
+
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo) -> ! {
     // SAFETY: UART1 is the log; a panic ends all other use of it.
-    let mut log = unsafe { Uart::new(0x4000_5000) };
+    let mut log = unsafe { Uart::new(UART1) };
     let _ = writeln!(log, "panic: {info}");
     loop {
         cortex_m::asm::wfi();
@@ -127,16 +277,36 @@ fn main() -> ! {
         unsafe { HEAP.init(&raw mut HEAP_MEM as usize, HEAP_BYTES) }
     }
     // SAFETY: UART0 and UART1 are used only through these handles.
-    let link = unsafe { Uart::new(0x4000_4000) };
-    let mut log = unsafe { Uart::new(0x4000_5000) };
-    link.init(16);
+    let uart = unsafe { Uart::new(UART0) };
+    let mut log = unsafe { Uart::new(UART1) };
+    uart.init(16);
     log.init(16);
 
     let config = ControllerConfig::ur5e_default();
     let period_us = config.servo_period_us;
-    let controller: &'static mut Controller =
-        cortex_m::singleton!(: Controller = Controller::new(config)).expect("taken once");
-    let mut arm = SimPlant::new(&HOME_RAD);
+    // In a static, as the servo state is, so llvm-size counts it.
+    let link: &'static mut Link =
+        cortex_m::singleton!(: Link = Link::new(&config)).expect("taken once");
+    let queue: &'static mut LogQueue<LOG_QUEUE_BYTES> =
+        cortex_m::singleton!(: LogQueue<LOG_QUEUE_BYTES> = LogQueue::new()).expect("taken once");
+    let (log_writer, mut log_reader) = log_queue(queue);
+    // SAFETY: written once, before SysTick (the state's other user) is
+    // enabled below.
+    unsafe {
+        (*SERVO.0.get()).write(Servo {
+            executor: Executor::new(config),
+            arm: SimPlant::new(&HOME_RAD),
+            period_us,
+            ticks_handled: 0,
+            now_us: 0,
+            release_at_us: None,
+            running: WorkCost::default(),
+            idle: WorkCost::default(),
+            start_late_max: 0,
+            overruns: 0,
+            logq: log_writer,
+        });
+    }
     let _ = writeln!(
         log,
         "ballista mps2-an500 boot: servo {} us, heap used {} of {} bytes",
@@ -146,6 +316,11 @@ fn main() -> ! {
     );
 
     let mut core = cortex_m::Peripherals::take().expect("taken once");
+    // SAFETY: priorities are set before the interrupts are enabled.
+    unsafe {
+        core.SCB
+            .set_priority(SystemHandler::SysTick, SYSTICK_PRIORITY)
+    };
     core.SYST.set_clock_source(SystClkSource::Core);
     core.SYST.set_reload(period_us * COUNTS_PER_US - 1);
     core.SYST.clear_current();
@@ -154,116 +329,69 @@ fn main() -> ! {
     // SAFETY: the Timer0 handler only touches the gripper output and atomics.
     unsafe { NVIC::unmask(Irq(gripper::TIMER0_IRQ)) };
 
+    let mut executor = SharedExecutor;
     let mut frame = [0u8; MAX_FRAME_LEN];
     let tx: &'static mut TxQueue<TX_QUEUE_BYTES> =
         cortex_m::singleton!(: TxQueue<TX_QUEUE_BYTES> = TxQueue::new()).expect("taken once");
-    let logq: &'static mut LogQueue<LOG_QUEUE_BYTES> =
-        cortex_m::singleton!(: LogQueue<LOG_QUEUE_BYTES> = LogQueue::new()).expect("taken once");
     let mut rx = [0u8; 256];
-    let mut last_tick = TICKS.load(Ordering::Acquire);
-    // SysTick counts in u32, which wraps after 49.7 days at 1 kHz; the
-    // controller's clock is this 64-bit count of the ticks handled.
-    let mut ticks_handled = u64::from(last_tick);
-    // The one-shot timer opens the gripper at this instant, µs: the
-    // executor still reports it closed for ticks before then, which must
-    // not close it again.
-    let mut release_at_us: Option<u64> = None;
-    let mut now_us = 0u64;
-    let mut running = WorkCost::default();
-    let mut idle = WorkCost::default();
     let mut receiving = WorkCost::default();
-    let mut start_late_max = 0u32;
-    let mut overruns = 0u32;
+    let mut seen = TICKS.load(Ordering::Acquire);
+    let mut now_us = 0u64;
     loop {
-        // Bytes are taken as they come, stamped with the last tick's time,
-        // and never between a SysTick and its tick: a tick waits for at most
-        // the one receive call under way when its SysTick came.
-        let n = link.read_available(&mut rx);
+        // Bytes are taken as they come, stamped with the last tick's time.
+        // The tick preempts their handling: the link holds the executor
+        // only to look up and to buffer, never while it checks knots.
+        let n = uart.read_available(&mut rx);
         if n > 0 {
-            receive_timed(controller, &rx[..n], now_us, &mut receiving);
+            let before = counts_since_boot();
+            link.receive(&mut executor, &rx[..n], now_us);
+            // Wall time, the ticks that preempted the call included.
+            let took = counts_since_boot() - before;
+            receiving.add(took.min(u64::from(u32::MAX)) as u32);
         }
-        // One controller tick per SysTick period: if the loop fell behind
-        // (only in an emulator under load), catch up tick by tick so the
-        // trajectory clock and the controller clock stay in step.
-        let ticks_now = TICKS.load(Ordering::Acquire);
-        while last_tick != ticks_now {
-            if ticks_now.wrapping_sub(last_tick) > 1 {
-                overruns += 1;
-            }
-            last_tick = last_tick.wrapping_add(1);
-            ticks_handled += 1;
-            let tick = last_tick;
-            now_us = ticks_handled * u64::from(period_us);
-            let measured = arm.measure();
-            let phase = controller.executor().phase();
-            // How late the tick starts after its SysTick (the receive call
-            // or other loop work under way when it came); meaningful only
-            // for a tick handled in its own period.
-            if last_tick == TICKS.load(Ordering::Acquire) {
-                start_late_max = start_late_max.max(counts_into_tick());
-            }
-            let before = SYST::get_current();
-            let setpoint = controller.tick(now_us, &measured);
-            let counts = counts_between(before, SYST::get_current());
-            match phase {
-                Phase::Running => running.add(counts),
-                Phase::Idle => idle.add(counts),
-                _ => {}
-            }
-            if let Some(at_us) = setpoint.release_at_us {
-                // Counts from this moment to the instant (which lies in the
-                // coming servo period); at least one, so a late one fires now.
-                let ticks_since = TICKS.load(Ordering::Acquire).wrapping_sub(last_tick);
-                let now_counts = (ticks_handled + u64::from(ticks_since))
-                    * u64::from(period_us * COUNTS_PER_US)
-                    + u64::from(counts_into_tick());
-                let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
-                gripper::arm_release(due.min(u64::from(u32::MAX)) as u32);
-                logq.line(format_args!(
-                    "release armed now_counts={now_counts} due_counts={due} target_us={at_us}"
-                ));
-                release_at_us = Some(at_us);
-            } else if setpoint.gripper == GripperState::Open {
-                release_at_us = None;
-                gripper::set(GripperState::Open);
-            } else if release_at_us.is_some_and(|at| now_us <= at) {
-                // Armed for an instant inside this period: the timer owns
-                // the output until the executor reports it open.
-            } else {
-                release_at_us = None;
-                gripper::set(setpoint.gripper);
-            }
-            arm.step(&setpoint, period_us as f32 * 1e-6);
-            if tick.is_multiple_of(1000) {
-                let dropped = logq.dropped_lines();
-                logq.line(format_args!(
-                    "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={} log_dropped_lines={}",
-                    running.count, running.counts, running.max, idle.count, idle.counts, overruns,
-                    dropped
-                ));
-                logq.line(format_args!(
-                    "bench_receive calls={} counts={} max={} tick_start_late_max={}",
-                    receiving.count, receiving.counts, receiving.max, start_late_max
-                ));
+        // After each tick and each receive: watchdog, the tick's events and
+        // telemetry, frames out, the log. (An idle pass reads only the
+        // UART's state and the tick count.)
+        let ticks = TICKS.load(Ordering::Acquire);
+        if n > 0 || ticks != seen {
+            let report = ticks / 1000 != seen / 1000;
+            seen = ticks;
+            now_us = with_servo(|s| s.now_us);
+            link.poll(&mut executor, now_us);
+            let fired = gripper::FIRED_TICK.load(Ordering::Acquire);
+            with_servo(|s| {
+                if fired != u32::MAX {
+                    gripper::FIRED_TICK.store(u32::MAX, Ordering::Release);
+                    let counts = gripper::FIRED_COUNTS.load(Ordering::Relaxed);
+                    let at_us =
+                        u64::from(fired) * u64::from(period_us) + u64::from(counts / COUNTS_PER_US);
+                    s.logq
+                        .line(format_args!("release output switched at_us={at_us}"));
+                }
+                if report {
+                    s.logq.line(format_args!(
+                        "bench_receive calls={} counts={} max={} tick_start_late_max={}",
+                        receiving.count, receiving.counts, receiving.max, s.start_late_max
+                    ));
+                }
+            });
+            // Frames leave the session only when the queue has room for
+            // one: what the UART cannot take yet stays with the session,
+            // never lost.
+            while tx.free() >= MAX_FRAME_LEN {
+                let Some(n) = link.poll_transmit(&mut executor, now_us, &mut frame) else {
+                    break;
+                };
+                tx.push_frame(&frame[..n]);
             }
         }
-        let fired = gripper::FIRED_TICK.load(Ordering::Acquire);
-        if fired != u32::MAX {
-            gripper::FIRED_TICK.store(u32::MAX, Ordering::Release);
-            let counts = gripper::FIRED_COUNTS.load(Ordering::Relaxed);
-            let at_us = u64::from(fired) * u64::from(period_us) + u64::from(counts / COUNTS_PER_US);
-            logq.line(format_args!("release output switched at_us={at_us}"));
+        tx.pump(&uart);
+        log_reader.pump(&log);
+        if n == 0 {
+            // Nothing came: look again in about a microsecond (the poll
+            // reads UART registers, which an emulator runs slowly).
+            cortex_m::asm::delay(IDLE_POLL_CYCLES);
         }
-        // Frames leave the session only when the queue has room for one:
-        // what the UART cannot take yet stays with the session, never lost.
-        while tx.free() >= MAX_FRAME_LEN {
-            let Some(n) = controller.poll_transmit(now_us, &mut frame) else {
-                break;
-            };
-            tx.push_frame(&frame[..n]);
-        }
-        tx.pump(&link);
-        logq.pump(&log);
     }
 }
 

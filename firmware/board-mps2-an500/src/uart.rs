@@ -131,28 +131,43 @@ fn pump<const N: usize>(bytes: &mut heapless::Deque<u8, N>, uart: &Uart) {
     }
 }
 
-/// The text log as the servo loop writes it: [`LogQueue::line`] queues a
-/// whole line or, when the line does not fit, none of it (counted), never
-/// waiting for the UART; [`LogQueue::pump`] feeds the UART between ticks. A
-/// reader never sees a cut line. (Boot and panic messages, outside the
-/// servo loop, go to the [`Uart`] directly.)
-pub struct LogQueue<const N: usize> {
-    bytes: heapless::Deque<u8, N>,
-    dropped_lines: u32,
-}
+/// The text log's queue, written by the servo tick and the main loop (one
+/// at a time: the main loop writes only with the tick masked) and read by
+/// the main loop without a lock, so that an idle pass of the loop masks
+/// nothing. [`LogWriter::line`] queues a whole line or, when it does not
+/// fit, none of it (counted), never waiting for the UART;
+/// [`LogReader::pump`] feeds the UART. A reader never sees a cut line.
+/// (Boot and panic messages, outside the servo loop, go to the [`Uart`]
+/// directly.)
+pub type LogQueue<const N: usize> = heapless::spsc::Queue<u8, N>;
 
 /// Longest log line, newline included; a longer one is dropped (counted).
 pub const LOG_LINE_BYTES: usize = 192;
 
-impl<const N: usize> LogQueue<N> {
-    /// An empty log queue.
-    pub const fn new() -> Self {
-        Self {
-            bytes: heapless::Deque::new(),
-            dropped_lines: 0,
-        }
-    }
+/// The writing end of a [`LogQueue`].
+pub struct LogWriter {
+    producer: heapless::spsc::Producer<'static, u8>,
+    dropped_lines: u32,
+}
 
+/// The reading end of a [`LogQueue`].
+pub struct LogReader {
+    consumer: heapless::spsc::Consumer<'static, u8>,
+}
+
+/// Splits `queue` into its writing and reading ends.
+pub fn log_queue<const N: usize>(queue: &'static mut LogQueue<N>) -> (LogWriter, LogReader) {
+    let (producer, consumer) = queue.split();
+    (
+        LogWriter {
+            producer,
+            dropped_lines: 0,
+        },
+        LogReader { consumer },
+    )
+}
+
+impl LogWriter {
     /// Lines dropped so far because the queue was full (or a line longer
     /// than [`LOG_LINE_BYTES`]).
     pub fn dropped_lines(&self) -> u32 {
@@ -164,18 +179,27 @@ impl<const N: usize> LogQueue<N> {
         use core::fmt::Write;
         let mut line: heapless::String<LOG_LINE_BYTES> = heapless::String::new();
         let formatted = line.write_fmt(args).is_ok() && line.push('\n').is_ok();
-        if !formatted || line.len() > N - self.bytes.len() {
+        // The reader only frees space meanwhile: the line fits.
+        let free = self.producer.capacity() - self.producer.len();
+        if !formatted || line.len() > free {
             self.dropped_lines = self.dropped_lines.saturating_add(1);
             return;
         }
         for &b in line.as_bytes() {
-            let _ = self.bytes.push_back(b);
+            let _ = self.producer.enqueue(b);
         }
     }
+}
 
+impl LogReader {
     /// Moves bytes into the UART until its buffer is full or the queue is
-    /// empty; at most `N` bytes per call.
+    /// empty.
     pub fn pump(&mut self, uart: &Uart) {
-        pump(&mut self.bytes, uart);
+        while let Some(&b) = self.consumer.peek() {
+            if !uart.try_write(b) {
+                break;
+            }
+            let _ = self.consumer.dequeue();
+        }
     }
 }
