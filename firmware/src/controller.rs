@@ -22,8 +22,9 @@ use crate::setpoint::{Measured, Setpoint};
 
 /// How often a knot message is prepared and checked again when the
 /// executor changed under its check ([`CommitError::Stale`]) before it is
-/// refused as `Busy`. A change takes a tick, and a check is shorter than a
-/// servo period, so a second attempt finds the executor as it left it.
+/// refused as `Busy`. Such changes are rare events (a trajectory begun,
+/// dropped, stopped off the path or taken over), so a second attempt finds
+/// the trajectory gone or as it left it.
 pub const KNOT_CHECK_ATTEMPTS: usize = 3;
 
 /// Exclusive use of the executor for the length of `with`: the executor

@@ -118,8 +118,9 @@ pub struct KnotIntake {
 impl KnotIntake {
     /// Runs the controller's checks on the message's knots: each knot's
     /// values, the segment into it, and knot 0's join. Reads nothing of the
-    /// executor; the first refusal names the knot, joint and limit.
-    pub fn check(&self, knots: &[Knot]) -> Result<(), Reject> {
+    /// executor; the first refusal names the knot, joint and limit. Only
+    /// what it returns lets [`Executor::commit_knots`] buffer them.
+    pub fn check(&self, knots: &[Knot]) -> Result<KnotsChecked, Reject> {
         let rules = KnotRules {
             dof: self.dof,
             limits: &self.limits,
@@ -142,13 +143,21 @@ impl KnotIntake {
                 }
             }
         }
-        Ok(())
+        Ok(KnotsChecked { count: knots.len() })
     }
 
     /// The trajectory the knots are for.
     pub fn trajectory_id(&self) -> u32 {
         self.trajectory_id
     }
+}
+
+/// What [`KnotIntake::check`] returns for knots that passed: the only way
+/// to have [`Executor::commit_knots`] buffer them. (The caller commits the
+/// same knots it checked.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct KnotsChecked {
+    count: usize,
 }
 
 /// Why [`Executor::commit_knots`] buffered nothing.
@@ -370,8 +379,13 @@ impl Executor {
 
     /// Applies a message from the host, or refuses it whole. `seq` is the
     /// frame's sequence number (the shell names it in the refusal).
+    ///
+    /// `now_us` is when the message arrived; a time before the last tick
+    /// (a shell that stamped it before a tick preempted the handling) counts
+    /// as the last tick's, so nothing starts in the executor's past.
     pub fn handle(&mut self, seq: u8, message: HostMessage, now_us: u64) -> Result<(), Reject> {
         let _ = seq;
+        let now_us = now_us.max(self.last_tick_us);
         match message {
             HostMessage::Configure(config) => self.configure(&config),
             HostMessage::TrajectoryBegin(header) => self.begin(&header, now_us),
@@ -428,6 +442,7 @@ impl Executor {
     /// The session watchdog expired: stop (jerk-limited, off the path) and
     /// report it.
     pub fn watchdog_expired(&mut self, now_us: u64) {
+        let now_us = now_us.max(self.last_tick_us);
         self.push_event(Event::WatchdogStop {
             controller_time_us: now_us,
         });
@@ -518,8 +533,10 @@ impl Executor {
         };
         match (self.phase, header.replace_at_us) {
             (Phase::Idle, _) => {
-                if !self.hold_valid {
-                    // No measurement yet: the start cannot be checked.
+                if !self.hold_valid || self.hold_next_measurement {
+                    // No measurement yet (or none since an e-stop, whose
+                    // next one becomes the held command): the start
+                    // cannot be checked.
                     return Err(Reject::new(ErrorCode::WrongPhase));
                 }
                 self.buffer.clear();
@@ -677,10 +694,11 @@ impl Executor {
     pub fn commit_knots(
         &mut self,
         intake: &KnotIntake,
-        checked: Result<(), Reject>,
+        checked: Result<KnotsChecked, Reject>,
         knots: &[Knot],
         now_us: u64,
     ) -> Result<(), CommitError> {
+        let now_us = now_us.max(self.last_tick_us);
         let current = self
             .receiving(intake.trajectory_id)
             .ok()
@@ -689,6 +707,7 @@ impl Executor {
                     && *which == intake.which
                     && track.received == intake.first_index
                     && knots.len() == intake.count
+                    && checked.as_ref().map_or(true, |c| c.count == intake.count)
                     && knots.len() <= self.buffer.free()
             });
         let Some((which, mut track)) = current else {
@@ -904,6 +923,9 @@ impl Executor {
             self.cmd = JointState::at_rest(self.meas_q);
             self.hold_valid = true;
             self.hold_next_measurement = false;
+            // A first knot checked against the command before is stale
+            // (`begin` refuses meanwhile, so none is armed: belt and braces).
+            self.epoch = self.epoch.wrapping_add(1);
         }
         if let Some(at) = self.open_at_us.filter(|&at| at <= now_us) {
             let _ = at;

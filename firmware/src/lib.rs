@@ -45,7 +45,7 @@ pub use config::{
     KNOT_CAPACITY,
 };
 pub use controller::{Controller, ExecutorAccess, Link};
-pub use executor::{CommitError, Executor, ExecutorStats, KnotIntake};
+pub use executor::{CommitError, Executor, ExecutorStats, KnotIntake, KnotsChecked};
 pub use setpoint::{Measured, Setpoint};
 pub use validate::{min_segment_us, KnotValidator, SEGMENT_VELOCITY_TOLERANCE};
 

@@ -927,7 +927,7 @@ fn ticks_between_a_knot_check_and_its_commit_keep_it_valid() {
     let free_before = exec.free_slots();
     assert!(free_before > 5, "the ticks consumed knots");
     let checked = intake.check(&knots[256..260]);
-    assert_eq!(checked, Ok(()));
+    assert!(checked.is_ok(), "{checked:?}");
     exec.commit_knots(&intake, checked, &knots[256..260], 60 * PERIOD_US)
         .unwrap();
     assert_eq!(exec.free_slots(), free_before - 4);
@@ -986,7 +986,7 @@ fn a_knot_check_prepared_before_an_estop_commits_nothing_and_the_retry_is_refuse
     let (mut exec, _plant, knots) = streaming();
     let intake = exec.prepare_knots(7, 256, 4).unwrap();
     let checked = intake.check(&knots[256..260]);
-    assert_eq!(checked, Ok(()));
+    assert!(checked.is_ok(), "{checked:?}");
     // An e-stop lands between the check and its commit: the trajectory is
     // dropped.
     exec.handle(0, HostMessage::EStop, 31 * PERIOD_US).unwrap();
@@ -1029,7 +1029,7 @@ fn a_knot_check_prepared_for_a_trajectory_since_begun_again_is_stale() {
     step(&mut exec, &mut plant, 2000);
     begin(&mut exec);
     let checked = intake.check(&knots[8..12]);
-    assert_eq!(checked, Ok(()));
+    assert!(checked.is_ok(), "{checked:?}");
     assert_eq!(
         exec.commit_knots(&intake, checked, &knots[8..12], 2000),
         Err(CommitError::Stale)
@@ -1060,7 +1060,89 @@ fn a_refused_knot_check_drops_the_trajectory_at_commit() {
 }
 
 #[test]
-fn the_first_knot_is_checked_against_the_command_copied_at_prepare() {
+fn a_replacement_check_prepared_before_its_switch_time_is_stale_after_it() {
+    let (mut exec, mut plant) = idle_executor();
+    let knots = sampled(
+        min_jerk(AMP, 1.0),
+        1_000_000,
+        50_000,
+        Interpolation::Quintic,
+    );
+    send(&mut exec, header(10, Interpolation::Quintic), &knots, 1000).unwrap();
+    for k in 1..=100u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    let mut h = header(11, Interpolation::Quintic);
+    h.replace_at_us = Some(150_000);
+    exec.handle(0, HostMessage::TrajectoryBegin(h), 100 * PERIOD_US)
+        .unwrap();
+    // Knot 0 of the replacement is to join the running trajectory at
+    // 150 ms; its check is prepared, and the switch time passes before the
+    // commit, with nothing buffered: the replacement underruns and goes.
+    let intake = exec.prepare_knots(11, 0, 1).unwrap();
+    for k in 101..=160u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    assert!(events(&mut exec).iter().any(|e| matches!(
+        e,
+        Event::Underrun {
+            trajectory_id: 11,
+            ..
+        }
+    )));
+    let joined = sampled(min_jerk(AMP, 1.0), 150_000, 150_000, Interpolation::Quintic);
+    let checked = intake.check(&joined[1..]);
+    let free = exec.free_slots();
+    assert_eq!(
+        exec.commit_knots(&intake, checked, &joined[1..], 160 * PERIOD_US),
+        Err(CommitError::Stale)
+    );
+    assert_eq!(exec.free_slots(), free);
+    assert_eq!(
+        exec.prepare_knots(11, 0, 1).unwrap_err().code,
+        ErrorCode::UnknownTrajectory
+    );
+    assert_eq!(exec.phase(), Phase::Running, "the first trajectory runs on");
+}
+
+#[test]
+fn after_an_estop_no_trajectory_begins_before_the_next_measurement() {
+    let (mut exec, mut plant) = idle_executor();
+    exec.handle(0, HostMessage::EStop, 2000).unwrap();
+    exec.handle(0, HostMessage::ResetFault, 2000).unwrap();
+    // The e-stop's next measurement becomes the held command: until it
+    // comes, a first knot has nothing to be checked against.
+    let begin = HostMessage::TrajectoryBegin(header(12, Interpolation::Quintic));
+    let r = exec.handle(0, begin.clone(), 2000).unwrap_err();
+    assert_eq!(r.code, ErrorCode::WrongPhase);
+    // The arm drifted 0.2 rad on joint 0 meanwhile: that is the command now.
+    plant.offset[0] = 0.2;
+    step(&mut exec, &mut plant, 3000);
+    exec.handle(0, begin, 3000).unwrap();
+    let at_old = knot(0, &HOME, &[0.0; 6], &[0.0; 6]);
+    let intake = exec.prepare_knots(12, 0, 1).unwrap();
+    let r = intake.check(&[at_old]).unwrap_err();
+    assert_eq!((r.code, r.joint), (ErrorCode::Discontinuous, Some(0)));
+}
+
+#[test]
+fn a_message_stamped_before_the_last_tick_counts_from_the_last_tick() {
+    let (mut exec, mut plant) = idle_executor();
+    for k in 1..=50u64 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    // Stamped at 30 ms by a shell whose tick ran on to 50 ms meanwhile: a
+    // start at 40 ms lies in the executor's past.
+    let mut h = header(13, Interpolation::Quintic);
+    h.start = StartTime::AtControllerTime(40_000);
+    let r = exec
+        .handle(0, HostMessage::TrajectoryBegin(h), 30_000)
+        .unwrap_err();
+    assert_eq!((r.code, r.limit), (ErrorCode::StartInPast, 50_000.0));
+}
+
+#[test]
+fn the_first_knot_is_checked_against_the_held_command() {
     let (mut exec, _plant) = idle_executor();
     exec.handle(
         0,

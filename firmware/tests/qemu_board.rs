@@ -481,10 +481,12 @@ fn log_field(line: &str, name: &str) -> u64 {
         .unwrap()
 }
 
-/// The latest a tick may start after its SysTick, instructions (1 % of the
-/// 1 ms period at `-icount shift=0`): the main loop's longest hold of the
-/// executor, which masks the tick, measured at 360.
-const TICK_START_LATE_MAX_INSTRUCTIONS: u64 = 10_000;
+/// The latest a tick may start after its SysTick, and the longest the main
+/// loop may hold the executor (which masks the tick), instructions: 2 % of
+/// the 1 ms period at `-icount shift=0`. Both include the receive interrupt,
+/// which outranks the tick and which QEMU feeds bytes back to back
+/// (BENCHMARKS.md has the figures).
+const TICK_START_LATE_MAX_INSTRUCTIONS: u64 = 20_000;
 
 /// Instructions per servo tick on the board, measured in QEMU with one
 /// instruction per nanosecond of virtual time (`-icount shift=0`): the board
@@ -527,16 +529,23 @@ fn qemu_board_tick_instruction_count() {
     // The throw's 151 knots came in at least 38 frames.
     assert!(calls >= 38, "{line}");
     // The tick preempts ingestion: it waits at most for a short hold of
-    // the executor, never for a receive call (≈ 57,000 instructions here).
+    // the executor or the receive interrupt, never for a receive call
+    // (≈ 57,000 instructions here).
     assert!(
         field("tick_start_late_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
         "{line}"
     );
+    assert!(
+        field("hold_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
+        "{line}"
+    );
     println!(
-        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions",
+        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times",
         field("counts") as f64 * 40.0 / calls as f64,
         field("max") * 40,
-        field("tick_start_late_max") * 40
+        field("tick_start_late_max") * 40,
+        field("hold_max") * 40,
+        field("rx_full")
     );
 }
 
@@ -561,10 +570,16 @@ fn qemu_board_worst_knot_ingestion() {
         field("tick_start_late_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
         "{line}"
     );
+    assert!(
+        field("hold_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
+        "{line}"
+    );
     println!(
-        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions",
+        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times",
         field("max") * 40,
-        field("tick_start_late_max") * 40
+        field("tick_start_late_max") * 40,
+        field("hold_max") * 40,
+        field("rx_full")
     );
 }
 

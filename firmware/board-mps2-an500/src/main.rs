@@ -41,7 +41,7 @@ use cortex_m_rt::{entry, exception};
 use embedded_alloc::LlffHeap as Heap;
 
 use crate::plant::SimPlant;
-use crate::uart::{log_queue, LogQueue, LogWriter, TxQueue, Uart};
+use crate::uart::{log_queue, rx_queue, LogQueue, LogWriter, RxQueue, RxWriter, TxQueue, Uart};
 
 /// Bus and SysTick clock of the MPS2 FPGA images, Hz.
 const SYSCLK_HZ: u32 = 25_000_000;
@@ -57,17 +57,44 @@ const TX_QUEUE_BYTES: usize = 4 * MAX_FRAME_LEN;
 const LOG_QUEUE_BYTES: usize = 512;
 /// The arm's pose at power-up, rad (a UR5e-like home).
 pub const HOME_RAD: [f32; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
-/// Cycles between two looks at an idle UART.
+/// Cycles an idle pass of the main loop waits before it looks again (1 µs
+/// at the 1 GHz of the QEMU measurements, 40 µs at the FPGA's 25 MHz).
 const IDLE_POLL_CYCLES: u32 = 1_000;
-/// SysTick's exception priority: below Timer0 (0, the release one-shot),
-/// and the BASEPRI value with which the main loop masks the tick.
+/// SysTick's exception priority: below Timer0 (0, the release one-shot)
+/// and UART0's receive interrupt, and the BASEPRI value with which the main
+/// loop masks the tick.
 const SYSTICK_PRIORITY: u8 = 0x80;
+/// UART0's receive interrupt: above SysTick, so a byte is taken within its
+/// 6.4 µs while a tick runs or the main loop holds the executor.
+const UART0_RX_PRIORITY: u8 = 0x40;
+/// UART0's receive interrupt on the MPS2 images (its transmit one is 1).
+const UART0_RX_IRQ: u16 = 0;
+/// Bytes the receive queue holds: eight full frames.
+const RX_QUEUE_BYTES: usize = 8 * MAX_FRAME_LEN;
 
 #[global_allocator]
 static HEAP: Heap = Heap::empty();
 
 /// SysTick exceptions since boot (servo ticks begun).
 static TICKS: AtomicU32 = AtomicU32::new(0);
+
+/// The longest the main loop held the servo state (SysTick masked), in
+/// SysTick counts.
+static HOLD_MAX: AtomicU32 = AtomicU32::new(0);
+
+/// Times the receive queue filled and the interrupt left a byte in the
+/// UART (its sender waits) until the main loop had read.
+static RX_FULL: AtomicU32 = AtomicU32::new(0);
+
+/// The receive interrupt's end of the byte queue, written once before the
+/// interrupt is unmasked; then used only by it.
+struct RxCell(UnsafeCell<MaybeUninit<RxWriter>>);
+
+// SAFETY: one core; only the UART0 receive handler uses the cell once it
+// is written.
+unsafe impl Sync for RxCell {}
+
+static RX: RxCell = RxCell(UnsafeCell::new(MaybeUninit::uninit()));
 
 /// What the servo tick owns: the executor, the arm, the gripper output's
 /// release state, the clock and the tick's costs; and the text log, which
@@ -104,16 +131,22 @@ unsafe impl Sync for ServoCell {}
 static SERVO: ServoCell = ServoCell(UnsafeCell::new(MaybeUninit::uninit()));
 
 /// Runs `f` on the servo state from the main loop, SysTick masked (BASEPRI
-/// at its priority; Timer0 still fires). A tick due meanwhile starts when
-/// `f` returns: the latest start the board logs (`tick_start_late_max`)
-/// bounds how long any of these holds lasted.
+/// at its priority; Timer0 and the receive interrupt still run). A tick due
+/// meanwhile starts when `f` returns. The longest hold is logged
+/// (`hold_max`, SysTick counts; read modulo a period, and every hold is a
+/// short copy or look-up far below one).
 fn with_servo<R>(f: impl FnOnce(&mut Servo) -> R) -> R {
     let old = basepri::read();
     basepri_max::write(SYSTICK_PRIORITY);
     compiler_fence(Ordering::SeqCst);
+    let before = SYST::get_current();
     // SAFETY: SysTick is masked, and the state was written before its
     // interrupt was enabled (`main`).
     let r = f(unsafe { (*SERVO.0.get()).assume_init_mut() });
+    HOLD_MAX.fetch_max(
+        counts_between(before, SYST::get_current()),
+        Ordering::Relaxed,
+    );
     compiler_fence(Ordering::SeqCst);
     // SAFETY: restores the main loop's own BASEPRI (0).
     unsafe { basepri::write(old) };
@@ -147,7 +180,22 @@ const UART1: usize = 0x4000_5000;
 #[exception]
 unsafe fn DefaultHandler(irqn: i16) {
     if irqn == gripper::TIMER0_IRQ as i16 {
-        gripper::on_timer0(TICKS.load(Ordering::Acquire), counts_into_tick());
+        // Timer0 outranks SysTick: a SysTick that came and waits is a tick
+        // begun, and the counts run from it.
+        let ticks = TICKS.load(Ordering::Acquire);
+        let counts = counts_into_tick();
+        gripper::on_timer0(
+            ticks.wrapping_add(u32::from(SCB::is_pendst_pending())),
+            counts,
+        );
+    } else if irqn == UART0_RX_IRQ as i16 {
+        // SAFETY: written before this interrupt was unmasked, used only here;
+        // the UART's receive side and interrupt registers are this
+        // handler's (the main loop transmits).
+        let writer = unsafe { (*RX.0.get()).assume_init_mut() };
+        if writer.on_interrupt(&unsafe { Uart::new(UART0) }) {
+            RX_FULL.fetch_add(1, Ordering::Relaxed);
+        }
     }
 }
 
@@ -171,15 +219,16 @@ fn counts_between(before: u32, after: u32) -> u32 {
     }
 }
 
-/// SysTick counts since boot, from the main loop (where SysTick preempts):
-/// the tick count and the counter, read until the tick count holds still.
-fn counts_since_boot() -> u64 {
-    let per_tick = u64::from(SYST::get_reload()) + 1;
+/// SysTick counts since boot modulo 2³² (171 s), from the main loop, where
+/// SysTick preempts: the tick count and the counter, read until the tick
+/// count holds still. Differences (`wrapping_sub`) time spans up to 171 s.
+fn counts_since_boot() -> u32 {
+    let per_tick = SYST::get_reload() + 1;
     loop {
         let ticks = TICKS.load(Ordering::Acquire);
         let into = counts_into_tick();
         if TICKS.load(Ordering::Acquire) == ticks && !SCB::is_pendst_pending() {
-            return u64::from(ticks) * per_tick + u64::from(into);
+            return ticks.wrapping_mul(per_tick).wrapping_add(into);
         }
     }
 }
@@ -195,8 +244,8 @@ struct WorkCost {
 
 impl WorkCost {
     fn add(&mut self, counts: u32) {
-        self.count += 1;
-        self.counts += u64::from(counts);
+        self.count = self.count.saturating_add(1);
+        self.counts = self.counts.saturating_add(u64::from(counts));
         self.max = self.max.max(counts);
     }
 }
@@ -207,7 +256,7 @@ impl Servo {
     /// how long after its SysTick the handler began, counts.
     fn tick(&mut self, tick: u32, late: u32) {
         self.start_late_max = self.start_late_max.max(late);
-        self.ticks_handled += 1;
+        self.ticks_handled = self.ticks_handled.wrapping_add(1);
         let period_us = self.period_us;
         let now_us = self.ticks_handled * u64::from(period_us);
         self.now_us = now_us;
@@ -224,8 +273,11 @@ impl Servo {
         if let Some(at_us) = setpoint.release_at_us {
             // Counts from this moment to the instant (which lies in the
             // coming servo period); at least one, so a late one fires now.
-            let now_counts = self.ticks_handled * u64::from(period_us * COUNTS_PER_US)
-                + u64::from(counts_into_tick());
+            // (A SysTick already waiting means this tick ran into the next
+            // period, whose counts the counter shows.)
+            let periods = self.ticks_handled + u64::from(SCB::is_pendst_pending());
+            let now_counts =
+                periods * u64::from(period_us * COUNTS_PER_US) + u64::from(counts_into_tick());
             let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
             gripper::arm_release(due.min(u64::from(u32::MAX)) as u32);
             self.logq.line(format_args!(
@@ -290,6 +342,12 @@ fn main() -> ! {
     let queue: &'static mut LogQueue<LOG_QUEUE_BYTES> =
         cortex_m::singleton!(: LogQueue<LOG_QUEUE_BYTES> = LogQueue::new()).expect("taken once");
     let (log_writer, mut log_reader) = log_queue(queue);
+    let received: &'static mut RxQueue<RX_QUEUE_BYTES> =
+        cortex_m::singleton!(: RxQueue<RX_QUEUE_BYTES> = RxQueue::new()).expect("taken once");
+    let (rx_writer, mut rx_reader) = rx_queue(received);
+    // SAFETY: written once, before UART0's receive interrupt (its only
+    // user) is unmasked below.
+    unsafe { (*RX.0.get()).write(rx_writer) };
     // SAFETY: written once, before SysTick (the state's other user) is
     // enabled below.
     unsafe {
@@ -319,15 +377,24 @@ fn main() -> ! {
     // SAFETY: priorities are set before the interrupts are enabled.
     unsafe {
         core.SCB
-            .set_priority(SystemHandler::SysTick, SYSTICK_PRIORITY)
+            .set_priority(SystemHandler::SysTick, SYSTICK_PRIORITY);
+        core.NVIC.set_priority(Irq(UART0_RX_IRQ), UART0_RX_PRIORITY);
     };
     core.SYST.set_clock_source(SystClkSource::Core);
     core.SYST.set_reload(period_us * COUNTS_PER_US - 1);
     core.SYST.clear_current();
     core.SYST.enable_interrupt();
     core.SYST.enable_counter();
-    // SAFETY: the Timer0 handler only touches the gripper output and atomics.
-    unsafe { NVIC::unmask(Irq(gripper::TIMER0_IRQ)) };
+    uart.set_rx_interrupt(true);
+    // SAFETY: the Timer0 handler only touches the gripper output and
+    // atomics; UART0's receive handler only its queue end and the UART's
+    // receive side.
+    unsafe {
+        NVIC::unmask(Irq(gripper::TIMER0_IRQ));
+        NVIC::unmask(Irq(UART0_RX_IRQ));
+    }
+    // A byte that came before the interrupt was on raised none: take it.
+    NVIC::pend(Irq(UART0_RX_IRQ));
 
     let mut executor = SharedExecutor;
     let mut frame = [0u8; MAX_FRAME_LEN];
@@ -336,18 +403,25 @@ fn main() -> ! {
     let mut rx = [0u8; 256];
     let mut receiving = WorkCost::default();
     let mut seen = TICKS.load(Ordering::Acquire);
+    let mut rx_full_seen = 0u32;
     let mut now_us = 0u64;
     loop {
         // Bytes are taken as they come, stamped with the last tick's time.
         // The tick preempts their handling: the link holds the executor
         // only to look up and to buffer, never while it checks knots.
-        let n = uart.read_available(&mut rx);
+        let n = rx_reader.read(&mut rx);
         if n > 0 {
             let before = counts_since_boot();
             link.receive(&mut executor, &rx[..n], now_us);
             // Wall time, the ticks that preempted the call included.
-            let took = counts_since_boot() - before;
-            receiving.add(took.min(u64::from(u32::MAX)) as u32);
+            receiving.add(counts_since_boot().wrapping_sub(before));
+        }
+        if rx_full_seen != RX_FULL.load(Ordering::Relaxed) {
+            // The queue filled and the interrupt went off, a byte left in
+            // the UART: there is room now; take it.
+            rx_full_seen = RX_FULL.load(Ordering::Relaxed);
+            uart.set_rx_interrupt(true);
+            NVIC::pend(Irq(UART0_RX_IRQ));
         }
         // After each tick and each receive: watchdog, the tick's events and
         // telemetry, frames out, the log. (An idle pass reads only the
@@ -370,8 +444,13 @@ fn main() -> ! {
                 }
                 if report {
                     s.logq.line(format_args!(
-                        "bench_receive calls={} counts={} max={} tick_start_late_max={}",
-                        receiving.count, receiving.counts, receiving.max, s.start_late_max
+                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} rx_full={}",
+                        receiving.count,
+                        receiving.counts,
+                        receiving.max,
+                        s.start_late_max,
+                        HOLD_MAX.load(Ordering::Relaxed),
+                        RX_FULL.load(Ordering::Relaxed)
                     ));
                 }
             });

@@ -8,12 +8,15 @@ use core::ptr::{read_volatile, write_volatile};
 const DATA: usize = 0x00;
 const STATE: usize = 0x04;
 const CTRL: usize = 0x08;
+const INTCLEAR: usize = 0x0C;
 const BAUDDIV: usize = 0x10;
 
 const STATE_TX_FULL: u32 = 1 << 0;
 const STATE_RX_FULL: u32 = 1 << 1;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
+const CTRL_RX_INT_EN: u32 = 1 << 3;
+const INT_RX: u32 = 1 << 1;
 
 /// One CMSDK UART.
 pub struct Uart {
@@ -45,17 +48,21 @@ impl Uart {
         self.write(CTRL, CTRL_TX_EN | CTRL_RX_EN);
     }
 
-    /// Reads whatever bytes are waiting, up to `buf.len()`.
-    pub fn read_available(&self, buf: &mut [u8]) -> usize {
-        let mut n = 0;
-        for slot in buf.iter_mut() {
-            if self.read(STATE) & STATE_RX_FULL == 0 {
-                break;
-            }
-            *slot = self.read(DATA) as u8;
-            n += 1;
-        }
-        n
+    /// Raises the receive interrupt for every byte that arrives (or, while
+    /// `on` is false, for none).
+    pub fn set_rx_interrupt(&self, on: bool) {
+        let ctrl = self.read(CTRL) & !CTRL_RX_INT_EN;
+        self.write(CTRL, if on { ctrl | CTRL_RX_INT_EN } else { ctrl });
+    }
+
+    /// Ends the receive interrupt (the byte stays to be read).
+    pub fn clear_rx_interrupt(&self) {
+        self.write(INTCLEAR, INT_RX);
+    }
+
+    /// Whether a received byte is waiting.
+    pub fn rx_ready(&self) -> bool {
+        self.read(STATE) & STATE_RX_FULL != 0
     }
 
     /// Writes one byte if the transmit buffer has room; `false` if not.
@@ -201,5 +208,60 @@ impl LogReader {
             }
             let _ = self.consumer.dequeue();
         }
+    }
+}
+
+/// Bytes received: the UART's receive interrupt moves each byte here as it
+/// arrives (the CMSDK UART holds one byte, 6.4 µs at 1.56 Mbaud, shorter
+/// than a tick or a knot check), and the main loop reads them without a
+/// lock.
+pub type RxQueue<const N: usize> = heapless::spsc::Queue<u8, N>;
+
+/// The interrupt's end of an [`RxQueue`].
+pub struct RxWriter {
+    producer: heapless::spsc::Producer<'static, u8>,
+}
+
+/// The main loop's end of an [`RxQueue`].
+pub struct RxReader {
+    consumer: heapless::spsc::Consumer<'static, u8>,
+}
+
+/// Splits `queue` into the interrupt's and the main loop's ends.
+pub fn rx_queue<const N: usize>(queue: &'static mut RxQueue<N>) -> (RxWriter, RxReader) {
+    let (producer, consumer) = queue.split();
+    (RxWriter { producer }, RxReader { consumer })
+}
+
+impl RxWriter {
+    /// The receive interrupt: moves the waiting bytes from `uart` into the
+    /// queue. With the queue full it leaves the byte in the UART (whose
+    /// sender then waits) and turns the interrupt off; `true` then, and
+    /// the main loop turns it on again once it has read ([`RxReader::read`]).
+    pub fn on_interrupt(&mut self, uart: &Uart) -> bool {
+        uart.clear_rx_interrupt();
+        while uart.rx_ready() {
+            if !self.producer.ready() {
+                uart.set_rx_interrupt(false);
+                return true;
+            }
+            let _ = self.producer.enqueue(uart.read(DATA) as u8);
+        }
+        false
+    }
+}
+
+impl RxReader {
+    /// Takes up to `buf.len()` received bytes.
+    pub fn read(&mut self, buf: &mut [u8]) -> usize {
+        let mut n = 0;
+        for slot in buf.iter_mut() {
+            let Some(b) = self.consumer.dequeue() else {
+                break;
+            };
+            *slot = b;
+            n += 1;
+        }
+        n
     }
 }
