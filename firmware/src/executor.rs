@@ -143,7 +143,12 @@ impl KnotIntake {
                 }
             }
         }
-        Ok(KnotsChecked { count: knots.len() })
+        Ok(KnotsChecked {
+            epoch: self.epoch,
+            trajectory_id: self.trajectory_id,
+            first_index: self.first_index,
+            count: knots.len(),
+        })
     }
 
     /// The trajectory the knots are for.
@@ -155,8 +160,11 @@ impl KnotIntake {
 /// What [`KnotIntake::check`] returns for knots that passed: the only way
 /// to have [`Executor::commit_knots`] buffer them. (The caller commits the
 /// same knots it checked.)
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Debug, PartialEq, Eq)]
 pub struct KnotsChecked {
+    epoch: u32,
+    trajectory_id: u32,
+    first_index: u32,
     count: usize,
 }
 
@@ -707,7 +715,15 @@ impl Executor {
                     && *which == intake.which
                     && track.received == intake.first_index
                     && knots.len() == intake.count
-                    && checked.as_ref().map_or(true, |c| c.count == intake.count)
+                    && checked.as_ref().map_or(true, |c| {
+                        (c.epoch, c.trajectory_id, c.first_index, c.count)
+                            == (
+                                intake.epoch,
+                                intake.trajectory_id,
+                                intake.first_index,
+                                intake.count,
+                            )
+                    })
                     && knots.len() <= self.buffer.free()
             });
         let Some((which, mut track)) = current else {
@@ -923,9 +939,8 @@ impl Executor {
             self.cmd = JointState::at_rest(self.meas_q);
             self.hold_valid = true;
             self.hold_next_measurement = false;
-            // A first knot checked against the command before is stale
-            // (`begin` refuses meanwhile, so none is armed: belt and braces).
-            self.epoch = self.epoch.wrapping_add(1);
+            // No trajectory exists here: `begin` refuses until this
+            // measurement, so no knot was checked against the old command.
         }
         if let Some(at) = self.open_at_us.filter(|&at| at <= now_us) {
             let _ = at;

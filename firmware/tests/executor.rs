@@ -1048,7 +1048,7 @@ fn a_refused_knot_check_drops_the_trajectory_at_commit() {
     bad[2].qd_rad_s[3] = 9.0;
     let intake = exec.prepare_knots(7, 256, 4).unwrap();
     let checked = intake.check(&bad);
-    let reject = checked.unwrap_err();
+    let reject = *checked.as_ref().unwrap_err();
     assert_eq!((reject.knot, reject.joint), (Some(258), Some(3)));
     assert_eq!(
         exec.commit_knots(&intake, checked, &bad, 31 * PERIOD_US),
@@ -1156,4 +1156,27 @@ fn the_first_knot_is_checked_against_the_held_command() {
     let reject = intake.check(&[far]).unwrap_err();
     assert_eq!(reject.code, ErrorCode::Discontinuous);
     assert_eq!((reject.knot, reject.joint), (Some(0), Some(1)));
+}
+
+#[test]
+fn a_check_commits_only_the_intake_it_was_made_for() {
+    let (mut exec, mut plant, knots) = streaming();
+    let first = exec.prepare_knots(7, 256, 4).unwrap();
+    let second = exec.prepare_knots(7, 256, 4).unwrap();
+    // The same trajectory, index and count: interchangeable.
+    let checked = first.check(&knots[256..260]);
+    exec.commit_knots(&second, checked, &knots[256..260], 31 * PERIOD_US)
+        .unwrap();
+    // A check made for knot 256 cannot commit knots 260..264.
+    let stale = first.check(&knots[256..260]);
+    for k in 31..=60 {
+        step(&mut exec, &mut plant, k * PERIOD_US);
+    }
+    let next = exec.prepare_knots(7, 260, 4).unwrap();
+    let free = exec.free_slots();
+    assert_eq!(
+        exec.commit_knots(&next, stale, &knots[260..264], 60 * PERIOD_US),
+        Err(CommitError::Stale)
+    );
+    assert_eq!(exec.free_slots(), free);
 }

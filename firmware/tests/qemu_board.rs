@@ -540,12 +540,13 @@ fn qemu_board_tick_instruction_count() {
         "{line}"
     );
     println!(
-        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times",
+        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}",
         field("counts") as f64 * 40.0 / calls as f64,
         field("max") * 40,
         field("tick_start_late_max") * 40,
         field("hold_max") * 40,
-        field("rx_full")
+        field("rx_full"),
+        field("rx_overruns")
     );
 }
 
@@ -575,11 +576,12 @@ fn qemu_board_worst_knot_ingestion() {
         "{line}"
     );
     println!(
-        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times",
+        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}",
         field("max") * 40,
         field("tick_start_late_max") * 40,
         field("hold_max") * 40,
-        field("rx_full")
+        field("rx_full"),
+        field("rx_overruns")
     );
 }
 

@@ -28,7 +28,7 @@ mod uart;
 use core::cell::UnsafeCell;
 use core::fmt::Write;
 use core::mem::MaybeUninit;
-use core::sync::atomic::{compiler_fence, AtomicU32, Ordering};
+use core::sync::atomic::{compiler_fence, AtomicBool, AtomicU32, Ordering};
 
 use ballista_firmware::{ControllerConfig, Executor, ExecutorAccess, Link};
 use ballista_shared::message::Phase;
@@ -69,7 +69,8 @@ const SYSTICK_PRIORITY: u8 = 0x80;
 const UART0_RX_PRIORITY: u8 = 0x40;
 /// UART0's receive interrupt on the MPS2 images (its transmit one is 1).
 const UART0_RX_IRQ: u16 = 0;
-/// Bytes the receive queue holds: eight full frames.
+/// Bytes the receive queue holds: eight full frames (less the one slot an
+/// SPSC queue keeps free).
 const RX_QUEUE_BYTES: usize = 8 * MAX_FRAME_LEN;
 
 #[global_allocator]
@@ -82,9 +83,13 @@ static TICKS: AtomicU32 = AtomicU32::new(0);
 /// SysTick counts.
 static HOLD_MAX: AtomicU32 = AtomicU32::new(0);
 
-/// Times the receive queue filled and the interrupt left a byte in the
-/// UART (its sender waits) until the main loop had read.
+/// The receive interrupt is off for a full queue: the main loop pends it
+/// once it has read.
+static RX_PAUSED: AtomicBool = AtomicBool::new(false);
+/// The receive interrupt's counts for the bench line: times the queue
+/// filled, and bytes the UART lost (overruns).
 static RX_FULL: AtomicU32 = AtomicU32::new(0);
+static RX_OVERRUNS: AtomicU32 = AtomicU32::new(0);
 
 /// The receive interrupt's end of the byte queue, written once before the
 /// interrupt is unmasked; then used only by it.
@@ -183,19 +188,17 @@ unsafe fn DefaultHandler(irqn: i16) {
         // Timer0 outranks SysTick: a SysTick that came and waits is a tick
         // begun, and the counts run from it.
         let ticks = TICKS.load(Ordering::Acquire);
-        let counts = counts_into_tick();
-        gripper::on_timer0(
-            ticks.wrapping_add(u32::from(SCB::is_pendst_pending())),
-            counts,
-        );
+        let (waiting, counts) = systick_waiting_and_counts();
+        gripper::on_timer0(ticks.wrapping_add(u32::from(waiting)), counts);
     } else if irqn == UART0_RX_IRQ as i16 {
         // SAFETY: written before this interrupt was unmasked, used only here;
         // the UART's receive side and interrupt registers are this
         // handler's (the main loop transmits).
         let writer = unsafe { (*RX.0.get()).assume_init_mut() };
-        if writer.on_interrupt(&unsafe { Uart::new(UART0) }) {
-            RX_FULL.fetch_add(1, Ordering::Relaxed);
-        }
+        writer.on_interrupt(&unsafe { Uart::new(UART0) });
+        RX_PAUSED.store(writer.paused(), Ordering::Release);
+        RX_FULL.store(writer.full, Ordering::Relaxed);
+        RX_OVERRUNS.store(writer.overruns, Ordering::Relaxed);
     }
 }
 
@@ -207,6 +210,16 @@ fn counts_into_tick() -> u32 {
         0 => 0,
         current => (SYST::get_reload() + 1).saturating_sub(current),
     }
+}
+
+/// Whether a SysTick came that its handler has not begun, and the counts
+/// since the latest SysTick; the counter is read on both sides of the
+/// pending flag, so a reload between the readings counts as one.
+fn systick_waiting_and_counts() -> (bool, u32) {
+    let first = counts_into_tick();
+    let waiting = SCB::is_pendst_pending();
+    let second = counts_into_tick();
+    (waiting || second < first, second)
 }
 
 /// SysTick counts from `before` to `after`, two readings less than a period
@@ -275,9 +288,9 @@ impl Servo {
             // coming servo period); at least one, so a late one fires now.
             // (A SysTick already waiting means this tick ran into the next
             // period, whose counts the counter shows.)
-            let periods = self.ticks_handled + u64::from(SCB::is_pendst_pending());
-            let now_counts =
-                periods * u64::from(period_us * COUNTS_PER_US) + u64::from(counts_into_tick());
+            let (waiting, counts) = systick_waiting_and_counts();
+            let periods = self.ticks_handled + u64::from(waiting);
+            let now_counts = periods * u64::from(period_us * COUNTS_PER_US) + u64::from(counts);
             let due = (at_us * u64::from(COUNTS_PER_US)).saturating_sub(now_counts);
             gripper::arm_release(due.min(u64::from(u32::MAX)) as u32);
             self.logq.line(format_args!(
@@ -403,7 +416,6 @@ fn main() -> ! {
     let mut rx = [0u8; 256];
     let mut receiving = WorkCost::default();
     let mut seen = TICKS.load(Ordering::Acquire);
-    let mut rx_full_seen = 0u32;
     let mut now_us = 0u64;
     loop {
         // Bytes are taken as they come, stamped with the last tick's time.
@@ -416,16 +428,15 @@ fn main() -> ! {
             // Wall time, the ticks that preempted the call included.
             receiving.add(counts_since_boot().wrapping_sub(before));
         }
-        if rx_full_seen != RX_FULL.load(Ordering::Relaxed) {
+        if n > 0 && RX_PAUSED.load(Ordering::Acquire) {
             // The queue filled and the interrupt went off, a byte left in
-            // the UART: there is room now; take it.
-            rx_full_seen = RX_FULL.load(Ordering::Relaxed);
-            uart.set_rx_interrupt(true);
+            // the UART: there is room now; the interrupt takes it and turns
+            // itself on again.
             NVIC::pend(Irq(UART0_RX_IRQ));
         }
         // After each tick and each receive: watchdog, the tick's events and
-        // telemetry, frames out, the log. (An idle pass reads only the
-        // UART's state and the tick count.)
+        // telemetry, frames out, the log. (An idle pass reads the receive
+        // queue and the tick count, and the transmit and log queues.)
         let ticks = TICKS.load(Ordering::Acquire);
         if n > 0 || ticks != seen {
             let report = ticks / 1000 != seen / 1000;
@@ -444,13 +455,14 @@ fn main() -> ! {
                 }
                 if report {
                     s.logq.line(format_args!(
-                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} rx_full={}",
+                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} rx_full={} rx_overruns={}",
                         receiving.count,
                         receiving.counts,
                         receiving.max,
                         s.start_late_max,
                         HOLD_MAX.load(Ordering::Relaxed),
-                        RX_FULL.load(Ordering::Relaxed)
+                        RX_FULL.load(Ordering::Relaxed),
+                        RX_OVERRUNS.load(Ordering::Relaxed)
                     ));
                 }
             });
@@ -467,8 +479,8 @@ fn main() -> ! {
         tx.pump(&uart);
         log_reader.pump(&log);
         if n == 0 {
-            // Nothing came: look again in about a microsecond (the poll
-            // reads UART registers, which an emulator runs slowly).
+            // Nothing came: look again after IDLE_POLL_CYCLES (an emulator
+            // runs a tight loop's register reads slowly).
             cortex_m::asm::delay(IDLE_POLL_CYCLES);
         }
     }

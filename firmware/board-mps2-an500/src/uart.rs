@@ -13,6 +13,8 @@ const BAUDDIV: usize = 0x10;
 
 const STATE_TX_FULL: u32 = 1 << 0;
 const STATE_RX_FULL: u32 = 1 << 1;
+/// A byte arrived while the last was unread (write 1 to clear).
+const STATE_RX_OVERRUN: u32 = 1 << 3;
 const CTRL_TX_EN: u32 = 1 << 0;
 const CTRL_RX_EN: u32 = 1 << 1;
 const CTRL_RX_INT_EN: u32 = 1 << 3;
@@ -214,12 +216,20 @@ impl LogReader {
 /// Bytes received: the UART's receive interrupt moves each byte here as it
 /// arrives (the CMSDK UART holds one byte, 6.4 µs at 1.56 Mbaud, shorter
 /// than a tick or a knot check), and the main loop reads them without a
-/// lock.
+/// lock. 4,095 bytes for a `RxQueue<4096>` (one slot stays free).
 pub type RxQueue<const N: usize> = heapless::spsc::Queue<u8, N>;
 
-/// The interrupt's end of an [`RxQueue`].
+/// The interrupt's end of an [`RxQueue`]; it alone writes the UART's
+/// receive-interrupt enable.
 pub struct RxWriter {
     producer: heapless::spsc::Producer<'static, u8>,
+    /// The queue filled and the interrupt is off.
+    paused: bool,
+    /// Times the queue filled.
+    pub full: u32,
+    /// Bytes lost in the UART: a byte came while the last was unread
+    /// (hardware has no flow control; QEMU holds bytes back instead).
+    pub overruns: u32,
 }
 
 /// The main loop's end of an [`RxQueue`].
@@ -230,24 +240,51 @@ pub struct RxReader {
 /// Splits `queue` into the interrupt's and the main loop's ends.
 pub fn rx_queue<const N: usize>(queue: &'static mut RxQueue<N>) -> (RxWriter, RxReader) {
     let (producer, consumer) = queue.split();
-    (RxWriter { producer }, RxReader { consumer })
+    (
+        RxWriter {
+            producer,
+            paused: false,
+            full: 0,
+            overruns: 0,
+        },
+        RxReader { consumer },
+    )
 }
 
 impl RxWriter {
-    /// The receive interrupt: moves the waiting bytes from `uart` into the
-    /// queue. With the queue full it leaves the byte in the UART (whose
-    /// sender then waits) and turns the interrupt off; `true` then, and
-    /// the main loop turns it on again once it has read ([`RxReader::read`]).
-    pub fn on_interrupt(&mut self, uart: &Uart) -> bool {
+    /// The receive interrupt (also pended by the main loop after it read):
+    /// moves the waiting bytes from `uart` into the queue. With the queue
+    /// full it leaves the byte in the UART and turns the interrupt off
+    /// until a later call finds room. (QEMU's sender then waits; on
+    /// hardware further bytes overrun, counted, and the link's CRC and
+    /// retransmission recover the frame.)
+    pub fn on_interrupt(&mut self, uart: &Uart) {
         uart.clear_rx_interrupt();
+        if uart.read(STATE) & STATE_RX_OVERRUN != 0 {
+            uart.write(STATE, STATE_RX_OVERRUN);
+            self.overruns = self.overruns.saturating_add(1);
+        }
         while uart.rx_ready() {
             if !self.producer.ready() {
-                uart.set_rx_interrupt(false);
-                return true;
+                if !self.paused {
+                    self.paused = true;
+                    self.full = self.full.saturating_add(1);
+                    uart.set_rx_interrupt(false);
+                }
+                return;
             }
             let _ = self.producer.enqueue(uart.read(DATA) as u8);
         }
-        false
+        if self.paused {
+            self.paused = false;
+            uart.set_rx_interrupt(true);
+        }
+    }
+
+    /// Whether the interrupt is off for a full queue (the main loop pends
+    /// it once it has read).
+    pub fn paused(&self) -> bool {
+        self.paused
     }
 }
 

@@ -169,6 +169,10 @@ pub fn describe_reject(r: &Reject) -> String {
         ),
         ErrorCode::StartInPast => Some("the requested start time has already passed"),
         ErrorCode::Busy => Some("a trajectory is running; stop it or give a replacement time"),
+        ErrorCode::WrongPhase if r.knot.is_none() && r.joint.is_none() => Some(
+            "the controller cannot take this now (for a trajectory: no measurement of the arm \
+             since start-up or an e-stop yet); retry after a servo period",
+        ),
         ErrorCode::Faulted => {
             Some("the controller is faulted; send ResetFault once the arm is at rest")
         }
@@ -933,6 +937,8 @@ mod tests {
              is not where the arm is (for a replacement: where the running trajectory is at the \
              switch); move the arm to the start first"
         );
+        let early = Reject::new(ErrorCode::WrongPhase);
+        assert!(describe_reject(&early).contains("retry after a servo period"));
         let plain = Reject::at(ErrorCode::VelocityLimit, 4, 1, 5.0, 3.0);
         assert_eq!(
             describe_reject(&plain),
