@@ -540,14 +540,17 @@ fn qemu_board_tick_instruction_count() {
         "{line}"
     );
     println!(
-        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}",
+        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}; stack used {} B",
         field("counts") as f64 * 40.0 / calls as f64,
         field("max") * 40,
         field("tick_start_late_max") * 40,
         field("hold_max") * 40,
         field("rx_full"),
-        field("rx_overruns")
+        field("rx_overruns"),
+        field("stack_used")
     );
+    // The stack stayed inside the watched 64 KiB.
+    assert!(field("stack_used") < 64 * 1024, "{line}");
 }
 
 /// The same receive figures for a trajectory of the knot check's worst
@@ -576,13 +579,16 @@ fn qemu_board_worst_knot_ingestion() {
         "{line}"
     );
     println!(
-        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}",
+        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}; stack used {} B",
         field("max") * 40,
         field("tick_start_late_max") * 40,
         field("hold_max") * 40,
         field("rx_full"),
-        field("rx_overruns")
+        field("rx_overruns"),
+        field("stack_used")
     );
+    // The stack stayed inside the watched 64 KiB.
+    assert!(field("stack_used") < 64 * 1024, "{line}");
 }
 
 /// Sign changes of the speed, acceleration and jerk inside the quintic

@@ -23,6 +23,7 @@ compile_error!("the MPS2 board has no drive interface: build with the `sim-plant
 
 mod gripper;
 mod plant;
+mod stack;
 mod uart;
 
 use core::cell::UnsafeCell;
@@ -41,7 +42,9 @@ use cortex_m_rt::{entry, exception};
 use embedded_alloc::LlffHeap as Heap;
 
 use crate::plant::SimPlant;
-use crate::uart::{log_queue, rx_queue, LogQueue, LogWriter, RxQueue, RxWriter, TxQueue, Uart};
+use crate::uart::{
+    log_queue, rx_queue, LogQueue, LogReader, LogWriter, RxQueue, RxReader, RxWriter, TxQueue, Uart,
+};
 
 /// Bus and SysTick clock of the MPS2 FPGA images, Hz.
 const SYSCLK_HZ: u32 = 25_000_000;
@@ -334,35 +337,37 @@ fn panic(info: &core::panic::PanicInfo) -> ! {
     }
 }
 
-#[entry]
-fn main() -> ! {
-    {
-        static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
-        // SAFETY: called once, before anything allocates.
-        unsafe { HEAP.init(&raw mut HEAP_MEM as usize, HEAP_BYTES) }
-    }
-    // SAFETY: UART0 and UART1 are used only through these handles.
-    let uart = unsafe { Uart::new(UART0) };
-    let mut log = unsafe { Uart::new(UART1) };
-    uart.init(16);
-    log.init(16);
+/// What the main loop keeps of [`init_statics`]: the link side and its
+/// queues' main-loop ends.
+struct Statics {
+    link: &'static mut Link,
+    tx: &'static mut TxQueue<TX_QUEUE_BYTES>,
+    log_reader: LogReader,
+    rx_reader: RxReader,
+}
 
-    let config = ControllerConfig::ur5e_default();
+/// Builds the servo state, the link side and the queues in their statics
+/// (so llvm-size counts them). Out of line: the values pass through this
+/// function's frame on their way (the executor alone is ≈ 25 KiB), which
+/// is gone when it returns, instead of staying reserved in `main`'s.
+#[inline(never)]
+fn init_statics(config: ControllerConfig) -> Statics {
     let period_us = config.servo_period_us;
-    // In a static, as the servo state is, so llvm-size counts it.
     let link: &'static mut Link =
         cortex_m::singleton!(: Link = Link::new(&config)).expect("taken once");
+    let tx: &'static mut TxQueue<TX_QUEUE_BYTES> =
+        cortex_m::singleton!(: TxQueue<TX_QUEUE_BYTES> = TxQueue::new()).expect("taken once");
     let queue: &'static mut LogQueue<LOG_QUEUE_BYTES> =
         cortex_m::singleton!(: LogQueue<LOG_QUEUE_BYTES> = LogQueue::new()).expect("taken once");
-    let (log_writer, mut log_reader) = log_queue(queue);
+    let (log_writer, log_reader) = log_queue(queue);
     let received: &'static mut RxQueue<RX_QUEUE_BYTES> =
         cortex_m::singleton!(: RxQueue<RX_QUEUE_BYTES> = RxQueue::new()).expect("taken once");
-    let (rx_writer, mut rx_reader) = rx_queue(received);
+    let (rx_writer, rx_reader) = rx_queue(received);
     // SAFETY: written once, before UART0's receive interrupt (its only
-    // user) is unmasked below.
+    // user) is unmasked in `main`.
     unsafe { (*RX.0.get()).write(rx_writer) };
     // SAFETY: written once, before SysTick (the state's other user) is
-    // enabled below.
+    // enabled in `main`.
     unsafe {
         (*SERVO.0.get()).write(Servo {
             executor: Executor::new(config),
@@ -378,6 +383,35 @@ fn main() -> ! {
             logq: log_writer,
         });
     }
+    Statics {
+        link,
+        tx,
+        log_reader,
+        rx_reader,
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    {
+        static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
+        // SAFETY: called once, before anything allocates.
+        unsafe { HEAP.init(&raw mut HEAP_MEM as usize, HEAP_BYTES) }
+    }
+    // SAFETY: UART0 and UART1 are used only through these handles.
+    let uart = unsafe { Uart::new(UART0) };
+    let mut log = unsafe { Uart::new(UART1) };
+    uart.init(16);
+    log.init(16);
+
+    let config = ControllerConfig::ur5e_default();
+    let period_us = config.servo_period_us;
+    let Statics {
+        link,
+        tx,
+        mut log_reader,
+        mut rx_reader,
+    } = init_statics(config);
     let _ = writeln!(
         log,
         "ballista mps2-an500 boot: servo {} us, heap used {} of {} bytes",
@@ -387,6 +421,10 @@ fn main() -> ! {
     );
 
     let mut core = cortex_m::Peripherals::take().expect("taken once");
+    // After the executor and the link were built (their construction
+    // passes through the stack), before any interrupt: what is measured is
+    // the running board's stack.
+    stack::paint();
     // SAFETY: priorities are set before the interrupts are enabled.
     unsafe {
         core.SCB
@@ -411,8 +449,6 @@ fn main() -> ! {
 
     let mut executor = SharedExecutor;
     let mut frame = [0u8; MAX_FRAME_LEN];
-    let tx: &'static mut TxQueue<TX_QUEUE_BYTES> =
-        cortex_m::singleton!(: TxQueue<TX_QUEUE_BYTES> = TxQueue::new()).expect("taken once");
     let mut rx = [0u8; 256];
     let mut receiving = WorkCost::default();
     let mut seen = TICKS.load(Ordering::Acquire);
@@ -440,6 +476,8 @@ fn main() -> ! {
         let ticks = TICKS.load(Ordering::Acquire);
         if n > 0 || ticks != seen {
             let report = ticks / 1000 != seen / 1000;
+            // Scanned outside the hold: it reads up to 64 KiB.
+            let stack_used = if report { stack::high_water_bytes() } else { 0 };
             seen = ticks;
             now_us = with_servo(|s| s.now_us);
             link.poll(&mut executor, now_us);
@@ -455,14 +493,15 @@ fn main() -> ! {
                 }
                 if report {
                     s.logq.line(format_args!(
-                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} rx_full={} rx_overruns={}",
+                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} rx_full={} rx_overruns={} stack_used={}",
                         receiving.count,
                         receiving.counts,
                         receiving.max,
                         s.start_late_max,
                         HOLD_MAX.load(Ordering::Relaxed),
                         RX_FULL.load(Ordering::Relaxed),
-                        RX_OVERRUNS.load(Ordering::Relaxed)
+                        RX_OVERRUNS.load(Ordering::Relaxed),
+                        stack_used
                     ));
                 }
             });
