@@ -250,22 +250,45 @@ pub fn segment_extremes(
     x
 }
 
+/// The smaller of `a` and `b`, NaN if either is: a candidate that did not
+/// evaluate (an overflow inside the segment) must not vanish from the
+/// extremes, as it would with `f32::min`.
+fn min_or_nan(a: f32, b: f32) -> f32 {
+    if a < b || a.is_nan() {
+        a
+    } else {
+        b
+    }
+}
+
+/// The larger of `a` and `b`, NaN if either is (see [`min_or_nan`]).
+fn max_or_nan(a: f32, b: f32) -> f32 {
+    if a > b || a.is_nan() {
+        a
+    } else {
+        b
+    }
+}
+
 impl SegmentExtremes {
     fn take_position(&mut self, (q, rounding): (f32, f32)) {
-        self.q_min_rad = self.q_min_rad.min(q);
-        self.q_max_rad = self.q_max_rad.max(q);
-        self.q_min_certain_rad = self.q_min_certain_rad.min(q + rounding);
-        self.q_max_certain_rad = self.q_max_certain_rad.max(q - rounding);
+        self.q_min_rad = min_or_nan(self.q_min_rad, q);
+        self.q_max_rad = max_or_nan(self.q_max_rad, q);
+        self.q_min_certain_rad = min_or_nan(self.q_min_certain_rad, q + rounding);
+        self.q_max_certain_rad = max_or_nan(self.q_max_certain_rad, q - rounding);
     }
 
     fn take_speed(&mut self, qd_rad_s: f32) {
-        if qd_rad_s.abs() > self.qd_peak_rad_s.abs() {
+        // Taken when larger, or NaN; a NaN peak stays.
+        if !self.qd_peak_rad_s.is_nan()
+            && (qd_rad_s.is_nan() || qd_rad_s.abs() > self.qd_peak_rad_s.abs())
+        {
             self.qd_peak_rad_s = qd_rad_s;
         }
     }
 
     fn take_acceleration(&mut self, qdd_rad_s2: f32) {
-        self.qdd_peak_rad_s2 = self.qdd_peak_rad_s2.max(qdd_rad_s2.abs());
+        self.qdd_peak_rad_s2 = max_or_nan(self.qdd_peak_rad_s2, qdd_rad_s2.abs());
     }
 }
 
@@ -408,6 +431,32 @@ pub fn segment_acceleration_bound(
 mod tests {
     extern crate std;
     use super::*;
+
+    #[test]
+    fn an_overflow_inside_the_segment_shows_in_the_extremes() {
+        // Finite knots whose interior candidates overflow (f32): before,
+        // `f32::min`/`max` dropped the NaN candidates, and the first of
+        // these segments claimed to stay within [0, 1] rad.
+        for (k0, k1, t_s) in [
+            ((0.0, 3e38, 3e38), (1.0, -3e38, 3e38), 1.0),
+            ((3e38, 3e38, 3e38), (-3e38, 3e38, -3e38), 10.0),
+        ] {
+            let end = |(q_rad, qd_rad_s, qdd_rad_s2)| SegmentEnd {
+                q_rad,
+                qd_rad_s,
+                qdd_rad_s2,
+            };
+            let x = segment_extremes(Interpolation::Quintic, t_s, end(k0), end(k1));
+            assert!(
+                x.q_min_certain_rad.is_nan() && x.q_max_certain_rad.is_nan(),
+                "{x:?}"
+            );
+            assert!(
+                x.qd_peak_rad_s.is_nan() && x.qdd_peak_rad_s2.is_nan(),
+                "{x:?}"
+            );
+        }
+    }
 
     fn peak_acceleration(i: Interpolation, t: f32, k0: SegmentEnd, k1: SegmentEnd) -> f32 {
         segment_extremes(i, t, k0, k1).qdd_peak_rad_s2
