@@ -522,6 +522,22 @@ fn qemu_board_tick_instruction_count() {
         max * 40,
         idle_counts as f64 * 40.0 / idle_ticks as f64
     );
+    // The boot's stack: building the statics passes through a large frame
+    // (the executor alone is ≈ 25 KiB), within the watched 64 KiB.
+    let boot = log_line(
+        &mut host,
+        0,
+        "ballista mps2-an500 boot",
+        Duration::from_secs(5),
+    );
+    let boot_stack = boot
+        .split("stack used at boot ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse::<u64>().ok())
+        .unwrap_or_else(|| panic!("no boot stack figure in {boot}"));
+    println!("board boot: stack used at boot {boot_stack} B");
+    assert!(boot_stack < 64 * 1024, "{boot}");
     // The receive line follows the bench line.
     let line = log_line(&mut host, start, "bench_receive ", Duration::from_secs(30));
     let field = |name: &str| log_field(&line, name);
@@ -549,8 +565,9 @@ fn qemu_board_tick_instruction_count() {
         field("rx_overruns"),
         field("stack_used")
     );
-    // The stack stayed inside the watched 64 KiB.
-    assert!(field("stack_used") < 64 * 1024, "{line}");
+    // The running board's stack: 4.7-5.2 KiB measured; 49 KiB when the
+    // statics' construction stayed reserved in main's frame.
+    assert!(field("stack_used") < 8 * 1024, "{line}");
 }
 
 /// The same receive figures for a trajectory of the knot check's worst
@@ -587,8 +604,9 @@ fn qemu_board_worst_knot_ingestion() {
         field("rx_overruns"),
         field("stack_used")
     );
-    // The stack stayed inside the watched 64 KiB.
-    assert!(field("stack_used") < 64 * 1024, "{line}");
+    // The running board's stack: 4.7-5.2 KiB measured; 49 KiB when the
+    // statics' construction stayed reserved in main's frame.
+    assert!(field("stack_used") < 8 * 1024, "{line}");
 }
 
 /// Sign changes of the speed, acceleration and jerk inside the quintic

@@ -211,22 +211,24 @@ pub fn segment_extremes(
     let from0 = Expansion::about(interpolation, t, k0, k1);
     let from1 = Expansion::about(interpolation, t, flip(k1), flip(k0));
     let mut x = SegmentExtremes {
-        q_min_rad: k0.q_rad.min(k1.q_rad),
-        q_max_rad: k0.q_rad.max(k1.q_rad),
-        q_min_certain_rad: k0.q_rad.min(k1.q_rad),
-        q_max_certain_rad: k0.q_rad.max(k1.q_rad),
+        q_min_rad: min_or_nan(k0.q_rad, k1.q_rad),
+        q_max_rad: max_or_nan(k0.q_rad, k1.q_rad),
+        q_min_certain_rad: min_or_nan(k0.q_rad, k1.q_rad),
+        q_max_certain_rad: max_or_nan(k0.q_rad, k1.q_rad),
         qd_peak_rad_s: match interpolation {
             Interpolation::Linear => (k1.q_rad - k0.q_rad) / t,
-            _ if k1.qd_rad_s.abs() > k0.qd_rad_s.abs() => k1.qd_rad_s,
             _ => k0.qd_rad_s,
         },
         // A quintic's knots carry their own accelerations; a cubic's
         // follow from its coefficients, taken at each end below.
         qdd_peak_rad_s2: match interpolation {
-            Interpolation::Quintic => k0.qdd_rad_s2.abs().max(k1.qdd_rad_s2.abs()),
+            Interpolation::Quintic => max_or_nan(k0.qdd_rad_s2.abs(), k1.qdd_rad_s2.abs()),
             _ => 0.0,
         },
     };
+    if interpolation != Interpolation::Linear {
+        x.take_speed(k1.qd_rad_s);
+    }
     if interpolation == Interpolation::Linear {
         return x;
     }
@@ -272,6 +274,12 @@ fn max_or_nan(a: f32, b: f32) -> f32 {
 
 impl SegmentExtremes {
     fn take_position(&mut self, (q, rounding): (f32, f32)) {
+        // An allowance that overflowed leaves nothing certain.
+        let rounding = if rounding.is_finite() {
+            rounding
+        } else {
+            f32::NAN
+        };
         self.q_min_rad = min_or_nan(self.q_min_rad, q);
         self.q_max_rad = max_or_nan(self.q_max_rad, q);
         self.q_min_certain_rad = min_or_nan(self.q_min_certain_rad, q + rounding);

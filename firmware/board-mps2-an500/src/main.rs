@@ -393,6 +393,9 @@ fn init_statics(config: ControllerConfig) -> Statics {
 
 #[entry]
 fn main() -> ! {
+    // The boot's own stack use is measured too: building the statics
+    // passes them through `init_statics`' frame.
+    stack::paint();
     {
         static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
         // SAFETY: called once, before anything allocates.
@@ -412,12 +415,14 @@ fn main() -> ! {
         mut log_reader,
         mut rx_reader,
     } = init_statics(config);
+    let boot_stack_bytes = stack::high_water_bytes();
     let _ = writeln!(
         log,
-        "ballista mps2-an500 boot: servo {} us, heap used {} of {} bytes",
+        "ballista mps2-an500 boot: servo {} us, heap used {} of {} bytes, stack used at boot {} bytes",
         period_us,
         HEAP.used(),
-        HEAP_BYTES
+        HEAP_BYTES,
+        boot_stack_bytes
     );
 
     let mut core = cortex_m::Peripherals::take().expect("taken once");

@@ -16,21 +16,26 @@ const MARGIN_BYTES: usize = 64;
 extern "C" {
     /// The stack's top (cortex-m-rt).
     static _stack_start: u32;
-    /// The end of the static data (cortex-m-rt).
-    static __ebss: u32;
+    /// The stack's lowest address: the end of the static data and of
+    /// `.uninit` (cortex-m-rt).
+    static _stack_end: u32;
 }
 
 /// The watched region, word aligned: from the lowest address to the stack's
 /// top.
 fn region() -> (usize, usize) {
     // Linker symbols: only their addresses are taken.
-    let (top, ebss) = (addr_of!(_stack_start) as usize, addr_of!(__ebss) as usize);
-    let bottom = top.saturating_sub(WATCHED_BYTES).max(ebss);
+    let (top, end) = (
+        addr_of!(_stack_start) as usize,
+        addr_of!(_stack_end) as usize,
+    );
+    let bottom = top.saturating_sub(WATCHED_BYTES).max(end);
     ((bottom + 3) & !3, top)
 }
 
 /// Fills the stack below the current stack pointer with the pattern; call
-/// once at boot, before the interrupts are enabled.
+/// at boot, before the interrupts are enabled (again after a measure of
+/// the boot itself).
 pub fn paint() {
     let (bottom, _) = region();
     let sp = cortex_m::register::msp::read() as usize;
