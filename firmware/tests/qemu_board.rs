@@ -544,9 +544,22 @@ fn qemu_board_tick_instruction_count() {
     let calls = field("calls");
     // The throw's 151 knots came in at least 38 frames.
     assert!(calls >= 38, "{line}");
-    // The tick preempts ingestion: it waits at most for a short hold of
-    // the executor or the receive interrupt, never for a receive call
-    // (≈ 57,000 instructions here).
+    // (A receive call here is ≈ 57,000 instructions.)
+    assert_preempted(&line);
+    println!(
+        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, {}",
+        field("counts") as f64 * 40.0 / calls as f64,
+        receive_figures(&line)
+    );
+}
+
+/// What every `bench_receive` line must show: the tick preempts ingestion,
+/// so it waits at most for a short hold of the executor or the receive
+/// interrupt, never for a receive call; and the running board's stack
+/// (4.7–5.2 KiB measured; 49 KiB when the statics' construction stayed
+/// reserved in `main`'s frame).
+fn assert_preempted(line: &str) {
+    let field = |name: &str| log_field(line, name);
     assert!(
         field("tick_start_late_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
         "{line}"
@@ -555,19 +568,22 @@ fn qemu_board_tick_instruction_count() {
         field("hold_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
         "{line}"
     );
-    println!(
-        "board receive calls (decode, check, buffer): {calls}, {:.0} instructions mean, max {}; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}; stack used {} B",
-        field("counts") as f64 * 40.0 / calls as f64,
+    assert!(field("stack_used") < 8 * 1024, "{line}");
+}
+
+/// A `bench_receive` line's figures for BENCHMARKS.md, in instructions
+/// (counts × 40 at `-icount shift=0`) and bytes.
+fn receive_figures(line: &str) -> String {
+    let field = |name: &str| log_field(line, name);
+    format!(
+        "max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}; stack used {} B",
         field("max") * 40,
         field("tick_start_late_max") * 40,
         field("hold_max") * 40,
         field("rx_full"),
         field("rx_overruns"),
         field("stack_used")
-    );
-    // The running board's stack: 4.7-5.2 KiB measured; 49 KiB when the
-    // statics' construction stayed reserved in main's frame.
-    assert!(field("stack_used") < 8 * 1024, "{line}");
+    )
 }
 
 /// The same receive figures for a trajectory of the knot check's worst
@@ -587,26 +603,11 @@ fn qemu_board_worst_knot_ingestion() {
     // The worst frames cost more than the throw's (≈ 57,000 instructions).
     assert!(field("max") > 2_000, "{line}");
     // And no tick waited for one.
-    assert!(
-        field("tick_start_late_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
-        "{line}"
-    );
-    assert!(
-        field("hold_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
-        "{line}"
-    );
+    assert_preempted(&line);
     println!(
-        "board receive calls, worst segments: {calls}, max {} instructions; tick start after its SysTick: max {} instructions; longest hold of the executor {}; receive queue full {} times, UART overruns {}; stack used {} B",
-        field("max") * 40,
-        field("tick_start_late_max") * 40,
-        field("hold_max") * 40,
-        field("rx_full"),
-        field("rx_overruns"),
-        field("stack_used")
+        "board receive calls, worst segments: {calls}, {}",
+        receive_figures(&line)
     );
-    // The running board's stack: 4.7-5.2 KiB measured; 49 KiB when the
-    // statics' construction stayed reserved in main's frame.
-    assert!(field("stack_used") < 8 * 1024, "{line}");
 }
 
 /// Sign changes of the speed, acceleration and jerk inside the quintic
