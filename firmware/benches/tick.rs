@@ -11,7 +11,9 @@
 //!   `*measured_controller_ticks*`); Ir divided by [`TICKS`]. Knot ingestion
 //!   (validation, segment check, buffering): `*measured_knot_ingestion*`,
 //!   Ir divided by the 256 knots. The segment check's worst case:
-//!   `*measured_worst_segment_checks*`, Ir divided by the 64 pairs.
+//!   `*measured_worst_segment_checks*`, Ir divided by the 64 pairs. The
+//!   tick that plans a stop (the executor's costliest):
+//!   `*measured_stop_planning_ticks*`, Ir divided by the 16 stops.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -107,6 +109,11 @@ fn messages() -> Vec<HostMessage> {
 
 /// An executor 100 ticks into the trajectory.
 fn running_executor() -> (Executor, Measured, u64) {
+    running_executor_at(100)
+}
+
+/// An executor `ticks` ticks into the trajectory.
+fn running_executor_at(ticks: u32) -> (Executor, Measured, u64) {
     let mut exec = Executor::new(ControllerConfig::ur5e_default());
     let mut m = Measured {
         q_rad: joint_vector(&HOME),
@@ -117,13 +124,30 @@ fn running_executor() -> (Executor, Measured, u64) {
         exec.handle(0, msg, 0).unwrap();
     }
     let mut now = 0;
-    for _ in 0..100 {
+    for _ in 0..ticks {
         now += 1000;
         let sp = exec.tick(now, &m);
         m.q_rad = sp.q_rad;
         m.qd_rad_s = sp.qd_rad_s;
     }
     (exec, m, now)
+}
+
+/// Executors stopped by [`measured_stop_planning_ticks`]: at 100, 300, …
+/// ticks into the sweep, each in its own state of speed and acceleration.
+const STOPS: u32 = 16;
+
+/// One tick of each executor with a measurement 0.5 rad off its command
+/// (past the 0.1 rad path tolerance): a following-error fault, whose stop
+/// the tick plans. The worst tick the executor has; Ir divided by
+/// [`STOPS`].
+#[inline(never)]
+fn measured_stop_planning_ticks(stopped: &mut [(Executor, Measured, u64)]) {
+    for (exec, m, now) in stopped.iter_mut() {
+        *now += 1000;
+        m.q_rad[0] += 0.5;
+        black_box(exec.tick(*now, black_box(m)));
+    }
 }
 
 /// `TICKS` executor ticks; the measurement is the previous command (a move).
@@ -248,6 +272,14 @@ fn main() {
         measured_worst_segment_checks(&config.limits, &worst_segment::worst_segment(&HOME));
         measured_executor_ticks(&mut exec, &mut m, &mut now);
         assert_eq!(exec.stats().faults, 0);
+        let mut stopped: Vec<_> = (0..STOPS)
+            .map(|i| running_executor_at(100 + 200 * i))
+            .collect();
+        measured_stop_planning_ticks(&mut stopped);
+        for (exec, _, _) in &stopped {
+            assert_eq!((exec.stats().faults, exec.stats().off_path_stops), (1, 1));
+            assert_eq!(exec.phase(), ballista_shared::message::Phase::Stopping);
+        }
         let (mut ctrl, mut host, mut m, mut now) = running_controller();
         controller_ticks(&mut ctrl, &mut host, &mut m, &mut now);
         assert_eq!(

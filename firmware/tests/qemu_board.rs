@@ -3,7 +3,9 @@
 //! with UART0 bridged to a TCP socket, handshakes with
 //! `ballista_shared::session::HostSession`, streams a throw with a timed
 //! release, and checks the reported release and trajectory-done events and
-//! the instant the board's one-shot switched the gripper output.
+//! the instant the board's one-shot switched the gripper output; stops the
+//! arm at speed on an underrun and on the session watchdog, and checks what
+//! those stops cost.
 //!
 //! Fails (does not skip) when qemu-system-arm or the target is missing.
 
@@ -98,13 +100,20 @@ const DURATION_S: f32 = 1.5;
 
 /// The throw: rest to rest from HOME, cosine profile, knots every 10 ms.
 fn throw_knots() -> Vec<Knot> {
-    let w = std::f32::consts::PI / DURATION_S;
-    (0..=150u32)
+    cosine_knots(&HOME, DURATION_S, 10_000)
+}
+
+/// Rest to rest from `from` by AMP in `duration_s`, a cosine profile, knots
+/// every `step_us`.
+fn cosine_knots(from: &[f32; 6], duration_s: f32, step_us: u32) -> Vec<Knot> {
+    let w = std::f32::consts::PI / duration_s;
+    let n = (duration_s * 1e6) as u32 / step_us;
+    (0..=n)
         .map(|k| {
-            let t = k as f32 * 0.01;
-            let last = k == 150;
+            let t = (k * step_us) as f32 * 1e-6;
+            let last = k == n;
             let q: Vec<f32> = (0..6)
-                .map(|j| HOME[j] + AMP[j] * 0.5 * (1.0 - (w * t).cos()))
+                .map(|j| from[j] + AMP[j] * 0.5 * (1.0 - (w * t).cos()))
                 .collect();
             let qd: Vec<f32> = (0..6)
                 .map(|j| {
@@ -119,7 +128,7 @@ fn throw_knots() -> Vec<Knot> {
                 .map(|j| AMP[j] * 0.5 * w * w * (w * t).cos())
                 .collect();
             Knot {
-                t_us: k * 10_000,
+                t_us: k * step_us,
                 q_rad: joint_vector(&q),
                 qd_rad_s: joint_vector(&qd),
                 qdd_rad_s2: joint_vector(&qdd),
@@ -186,12 +195,18 @@ impl Host {
 
     /// Writes what is due, reads what arrived.
     fn pump(&mut self) {
-        while let Ok(line) = self.log.try_recv() {
-            self.log_lines.push(line);
-        }
         let mut frame = [0u8; MAX_FRAME_LEN];
         while let Some(n) = self.session.poll_transmit(self.now_us(), &mut frame) {
             self.stream.write_all(&frame[..n]).expect("write to UART0");
+        }
+        self.listen();
+    }
+
+    /// Reads what arrived (and the board's log) and writes nothing: to the
+    /// board, a host gone silent.
+    fn listen(&mut self) {
+        while let Ok(line) = self.log.try_recv() {
+            self.log_lines.push(line);
         }
         let mut buf = [0u8; 4096];
         match self.stream.read(&mut buf) {
@@ -230,6 +245,47 @@ impl Host {
             }
             self.pump();
         }
+    }
+
+    /// Configures telemetry every 8 ms and the session watchdog.
+    fn configure(&mut self, watchdog_ms: u32) {
+        let config = ballista_shared::message::Config {
+            telemetry_period_us: 8_000,
+            watchdog_ms,
+            underrun_margin_knots: 0,
+        };
+        self.session
+            .send(HostMessage::Configure(config), 0)
+            .unwrap();
+    }
+
+    /// Opens a new session (after the board closed the last one).
+    fn reconnect(&mut self) {
+        self.session = HostSession::new(0x5EEE, 50_000, LinkConfig::default());
+        self.connected = false;
+        self.session.connect().unwrap();
+        self.pump_until("Welcome", Duration::from_secs(20), |h| h.connected);
+    }
+
+    /// The commanded pose in the first telemetry after the latest
+    /// `Stopped` event (waiting for it).
+    fn telemetry_after_stop(&mut self) -> [f32; 6] {
+        let stopped = self
+            .messages
+            .iter()
+            .rposition(|m| matches!(m, ControllerMessage::Event(Event::Stopped { .. })))
+            .expect("a stop was reported");
+        let after = |h: &Host| {
+            h.messages[stopped..].iter().find_map(|m| match m {
+                ControllerMessage::Telemetry(t) => Some(t.q_cmd_rad.clone()),
+                _ => None,
+            })
+        };
+        self.pump_until("telemetry after the stop", Duration::from_secs(10), |h| {
+            after(h).is_some()
+        });
+        let q = after(self).unwrap();
+        std::array::from_fn(|j| q[j])
     }
 
     fn events(&self) -> impl Iterator<Item = &Event> {
@@ -271,14 +327,7 @@ fn connect(icount: &str) -> (Qemu, Host) {
     );
     // An emulator on a busy machine may stall for a while: give the
     // watchdog room (what a host on a slow link would do).
-    let config = ballista_shared::message::Config {
-        telemetry_period_us: 8_000,
-        watchdog_ms: 3_000,
-        underrun_margin_knots: 0,
-    };
-    host.session
-        .send(HostMessage::Configure(config), 0)
-        .unwrap();
+    host.configure(3_000);
     // The board's simulated arm reports its pose in telemetry.
     host.pump_until("telemetry", Duration::from_secs(10), |h| {
         h.messages
@@ -319,6 +368,27 @@ fn throw(host: &mut Host) -> (u32, u32) {
 /// if given) in frames of up to 4 knots as the credit allows, and waits for
 /// it to finish.
 fn stream(host: &mut Host, id: u32, knots: &[Knot], release: Option<ReleaseEvent>) {
+    begin(host, id, release);
+    send_knots(host, id, knots);
+    host.session
+        .send(
+            HostMessage::TrajectoryEnd {
+                trajectory_id: id,
+                knot_count: knots.len() as u32,
+            },
+            0,
+        )
+        .unwrap();
+    host.pump_until("TrajectoryDone", Duration::from_secs(120), |h| {
+        h.events().any(
+            |e| matches!(e, Event::TrajectoryDone { trajectory_id, .. } if *trajectory_id == id),
+        )
+    });
+}
+
+/// Begins trajectory `id`: quintic, started at once (when its knots are
+/// complete or fill the buffer), with `release` armed if given.
+fn begin(host: &mut Host, id: u32, release: Option<ReleaseEvent>) {
     let header = TrajectoryHeader {
         trajectory_id: id,
         dof: 6,
@@ -341,6 +411,11 @@ fn stream(host: &mut Host, id: u32, knots: &[Knot], release: Option<ReleaseEvent
             )
             .unwrap();
     }
+}
+
+/// Sends `knots` of trajectory `id`, from its first, in frames of up to 4
+/// as the credit allows.
+fn send_knots(host: &mut Host, id: u32, knots: &[Knot]) {
     let mut sent = 0;
     let deadline = Instant::now() + Duration::from_secs(30);
     while sent < knots.len() {
@@ -362,20 +437,6 @@ fn stream(host: &mut Host, id: u32, knots: &[Knot], release: Option<ReleaseEvent
         }
         host.pump();
     }
-    host.session
-        .send(
-            HostMessage::TrajectoryEnd {
-                trajectory_id: id,
-                knot_count: sent as u32,
-            },
-            0,
-        )
-        .unwrap();
-    host.pump_until("TrajectoryDone", Duration::from_secs(120), |h| {
-        h.events().any(
-            |e| matches!(e, Event::TrajectoryDone { trajectory_id, .. } if *trajectory_id == id),
-        )
-    });
 }
 
 #[test]
@@ -662,4 +723,142 @@ fn the_worst_knots_have_the_stationary_points_they_are_built_for() {
         v.check(k).unwrap();
     }
     v.check_end(config.stopped_velocity_rad_s).unwrap();
+}
+
+/// The most a stop's plan may cost on the board, in the tick or in a hold
+/// of the executor: a fifth of the 1 ms period at one instruction per
+/// nanosecond (`-icount shift=0`).
+const STOP_PLAN_MAX_INSTRUCTIONS: u64 = 200_000;
+
+/// Off-path stops at speed on the board, and what they cost: an underrun
+/// plans its stop inside the tick; the session watchdog plans its stop in
+/// the main loop, while it holds the executor.
+#[test]
+fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
+    let (_qemu, mut host) = connect("shift=0");
+    // 2.55 s, knots every 5 ms: the buffer's 256 knots end at the peak
+    // speed (0.74 rad/s on joint 0). They fill the buffer, which starts the
+    // trajectory; the host sends no more, and it runs out.
+    let knots = cosine_knots(&HOME, 2.55, 5_000);
+    begin(&mut host, 45, None);
+    send_knots(&mut host, 45, &knots[..256]);
+    host.pump_until("the underrun's stop", Duration::from_secs(60), |h| {
+        h.events()
+            .skip_while(|e| {
+                !matches!(
+                    e,
+                    Event::Underrun {
+                        trajectory_id: 45,
+                        ..
+                    }
+                )
+            })
+            .any(|e| matches!(e, Event::Stopped { .. }))
+    });
+    let underrun_at = host
+        .events()
+        .find_map(|e| match e {
+            Event::Underrun {
+                trajectory_id: 45,
+                path_time_us,
+            } => Some(*path_time_us),
+            _ => None,
+        })
+        .unwrap();
+    // Past the last knot sent (1.275 s), within a period.
+    assert!(
+        (1_275_000..=1_276_000).contains(&underrun_at),
+        "underrun at {underrun_at} µs"
+    );
+
+    // The watchdog: 50 ms, and the host goes silent once the next
+    // trajectory runs.
+    host.configure(50);
+    // From where the stop left the arm.
+    let at_rest = host.telemetry_after_stop();
+    let knots = cosine_knots(&at_rest, 2.55, 5_000);
+    begin(&mut host, 46, None);
+    send_knots(&mut host, 46, &knots[..256]);
+    host.pump_until("trajectory 46 started", Duration::from_secs(30), |h| {
+        h.events().any(|e| {
+            matches!(
+                e,
+                Event::TrajectoryStarted {
+                    trajectory_id: 46,
+                    ..
+                }
+            )
+        })
+    });
+    // Silent until the telemetry ends (the board sends it only within a
+    // session, and the watchdog closed it), then a new session, which
+    // receives the events that waited.
+    let mut last_telemetry = Instant::now();
+    let mut seen = host.messages.len();
+    while last_telemetry.elapsed() < Duration::from_millis(500) {
+        host.listen();
+        if host.messages[seen..]
+            .iter()
+            .any(|m| matches!(m, ControllerMessage::Telemetry(_)))
+        {
+            last_telemetry = Instant::now();
+        }
+        seen = host.messages.len();
+    }
+    host.reconnect();
+    host.pump_until("the watchdog's stop", Duration::from_secs(30), |h| {
+        h.events()
+            .skip_while(|e| !matches!(e, Event::WatchdogStop { .. }))
+            .any(|e| matches!(e, Event::Stopped { .. }))
+    });
+    assert!(
+        !host.events().any(|e| matches!(
+            e,
+            Event::Underrun {
+                trajectory_id: 46,
+                ..
+            }
+        )),
+        "the watchdog, not an underrun, stopped trajectory 46"
+    );
+
+    // The figures once the stop has ended: the second set of bench lines
+    // after the watchdog stop (a second apart; a stop from this speed takes
+    // well under one).
+    let start = host.log_lines.len();
+    let _ = log_line(&mut host, start, "bench_receive ", Duration::from_secs(60));
+    let start = host.log_lines.len();
+    let bench = log_line(&mut host, start, "bench ", Duration::from_secs(60));
+    let stop = log_line(&mut host, start, "bench_stop ", Duration::from_secs(60));
+    let receive = log_line(&mut host, start, "bench_receive ", Duration::from_secs(60));
+    assert_eq!(log_field(&bench, "overruns"), 0, "{bench}");
+    assert_eq!(log_field(&bench, "log_dropped_lines"), 0, "{bench}");
+    let field = |name: &str| log_field(&stop, name);
+    // The underrun's tick planned a stop; the watchdog's was planned
+    // outside the tick.
+    assert_eq!(field("planned_ticks"), 1, "{stop}");
+    assert!(field("stopping_ticks") > 100, "{stop}");
+    // The stop's plan is the executor's costliest work (95,040–95,800
+    // instructions measured, 42 times a running tick): a fifth of the
+    // period at most, in the tick and in the main loop's hold alike.
+    assert!(
+        field("planned_max") * 40 <= STOP_PLAN_MAX_INSTRUCTIONS,
+        "{stop}"
+    );
+    assert!(
+        log_field(&receive, "hold_max") * 40 <= STOP_PLAN_MAX_INSTRUCTIONS,
+        "{receive}"
+    );
+    // The planner's frame on top of a knot check and the interrupts
+    // (10.7 KiB measured; 4.7–5.2 KiB without a stop).
+    assert!(log_field(&receive, "stack_used") < 16 * 1024, "{receive}");
+    println!(
+        "board stops: the tick that plans the stop {} instructions; stopping ticks {} , {:.0} instructions mean, max {}; longest hold of the executor (the watchdog's stop planned in it) {} instructions; stack used {} B",
+        field("planned_max") * 40,
+        field("stopping_ticks"),
+        field("stopping_counts") as f64 * 40.0 / field("stopping_ticks") as f64,
+        field("stopping_max") * 40,
+        log_field(&receive, "hold_max") * 40,
+        log_field(&receive, "stack_used"),
+    );
 }

@@ -56,7 +56,7 @@ const HEAP_BYTES: usize = 20 * 1024;
 /// Bytes the link's transmit queue holds: four frames.
 const TX_QUEUE_BYTES: usize = 4 * MAX_FRAME_LEN;
 /// Text-log bytes queued ahead of the log UART (a release line is ≈ 80
-/// bytes, the once-a-second bench lines ≈ 170 and 110).
+/// bytes, the once-a-second bench lines ≈ 170, 100 and 170).
 const LOG_QUEUE_BYTES: usize = 512;
 /// The arm's pose at power-up, rad (a UR5e-like home).
 pub const HOME_RAD: [f32; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
@@ -121,6 +121,11 @@ struct Servo {
     release_at_us: Option<u64>,
     running: WorkCost,
     idle: WorkCost,
+    /// Ticks that began an off-path stop (a fault or an underrun: the stop
+    /// planned inside the tick).
+    stop_planned: WorkCost,
+    /// Ticks of a stop under way (off the path, or along it).
+    stopping: WorkCost,
     /// Latest start of a tick after its SysTick, counts.
     start_late_max: u32,
     /// Ticks that ran into the next period.
@@ -141,8 +146,10 @@ static SERVO: ServoCell = ServoCell(UnsafeCell::new(MaybeUninit::uninit()));
 /// Runs `f` on the servo state from the main loop, SysTick masked (BASEPRI
 /// at its priority; Timer0 and the receive interrupt still run). A tick due
 /// meanwhile starts when `f` returns. The longest hold is logged
-/// (`hold_max`, SysTick counts; read modulo a period, and every hold is a
-/// short copy or look-up far below one).
+/// (`hold_max`, SysTick counts, read modulo a period). Holds are short
+/// copies and look-ups (at most 7,000 instructions measured), except the
+/// watchdog's stop, which plans the stop in its hold as a faulting tick
+/// does (about 93,000).
 fn with_servo<R>(f: impl FnOnce(&mut Servo) -> R) -> R {
     let old = basepri::read();
     basepri_max::write(SYSTICK_PRIORITY);
@@ -281,9 +288,11 @@ impl Servo {
         let before = SYST::get_current();
         let setpoint = self.executor.tick(now_us, &measured);
         let counts = counts_between(before, SYST::get_current());
-        match phase {
-            Phase::Running => self.running.add(counts),
-            Phase::Idle => self.idle.add(counts),
+        match (phase, self.executor.phase()) {
+            (Phase::Stopping, _) => self.stopping.add(counts),
+            (_, Phase::Stopping) => self.stop_planned.add(counts),
+            (Phase::Running, _) => self.running.add(counts),
+            (Phase::Idle, _) => self.idle.add(counts),
             _ => {}
         }
         if let Some(at_us) = setpoint.release_at_us {
@@ -322,6 +331,14 @@ impl Servo {
                 "bench running_ticks={} running_counts={} running_max={} idle_ticks={} idle_counts={} overruns={} log_dropped_lines={}",
                 self.running.count, self.running.counts, self.running.max, self.idle.count,
                 self.idle.counts, self.overruns, dropped
+            ));
+            self.logq.line(format_args!(
+                "bench_stop planned_ticks={} planned_max={} stopping_ticks={} stopping_counts={} stopping_max={}",
+                self.stop_planned.count,
+                self.stop_planned.max,
+                self.stopping.count,
+                self.stopping.counts,
+                self.stopping.max
             ));
         }
     }
@@ -378,6 +395,8 @@ fn init_statics(config: ControllerConfig) -> Statics {
             release_at_us: None,
             running: WorkCost::default(),
             idle: WorkCost::default(),
+            stop_planned: WorkCost::default(),
+            stopping: WorkCost::default(),
             start_late_max: 0,
             overruns: 0,
             logq: log_writer,
