@@ -7,27 +7,29 @@
 //! Ruckig's velocity-interface steps are driven here directly, as its target
 //! calculator does for `ControlInterface::Velocity`: per joint a brake
 //! pre-profile (acceleration back inside its limit) and step 1 (the
-//! minimal-duration profile and its blocked intervals); the earliest duration
-//! no joint blocks; step 2 stretches every other joint to it. Going through
-//! `TargetCalculator` instead would link all of Ruckig's position-interface
-//! solvers and its float-formatting error messages, for a runtime branch a
-//! stop never takes (the board image was 172 KiB with them, 54.5 KiB
-//! without). Step 2 is ported in `step2` to restore upstream Ruckig's jerk
-//! bound.
+//! minimal-duration profile; a target at rest blocks no interval); the
+//! earliest duration no joint blocks, which is the longest; step 2
+//! stretches every other joint to it. Going through `TargetCalculator`
+//! instead would link all of Ruckig's position-interface solvers and its
+//! float-formatting error messages, for a runtime branch a stop never takes
+//! (the board image was 172 KiB with them, 54.5 KiB without). Step 1 is
+//! ported in `step1` for the target at rest, without rsruckig's six
+//! candidate profiles and block per joint, whose copies were nine tenths of
+//! a stop's cost on the board; step 2 in `step2`, to restore upstream
+//! Ruckig's jerk bound.
 //!
-//! The blocks and the trajectory are allocated once at init, sized to the
-//! DoF, and reused: planning and sampling a stop allocate nothing (the
-//! counting-allocator test in `tests/no_alloc.rs` proves it).
+//! The trajectory is allocated once at init, sized to the DoF, and reused:
+//! planning and sampling a stop allocate nothing (the counting-allocator
+//! test in `tests/no_alloc.rs` proves it).
 
 use ballista_shared::units::{JointLimit, MAX_JOINTS};
-use rsruckig::block::Block;
 use rsruckig::profile::Profile;
 use rsruckig::trajectory::Trajectory;
 use rsruckig::util::DataArrayOrVec;
-use rsruckig::velocity_third_step1::VelocityThirdOrderStep1;
 
 use crate::setpoint::JointState;
 
+mod step1;
 mod step2;
 
 /// Ruckig's cap on a trajectory's duration, s (its `ErrorTrajectoryDuration`).
@@ -43,7 +45,6 @@ struct StopLimit {
 /// A planned stop, sampled each tick until it ends.
 pub(crate) struct StopPlanner {
     limits: [StopLimit; MAX_JOINTS],
-    blocks: DataArrayOrVec<Block, 0>,
     trajectory: Trajectory<0>,
     position: DataArrayOrVec<f64, 0>,
     velocity: DataArrayOrVec<f64, 0>,
@@ -55,17 +56,6 @@ pub(crate) struct StopPlanner {
 /// positive limits); the caller holds position instead.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct StopFailed;
-
-/// Which of a joint's step-1 profiles a synchronization time comes from.
-#[derive(Clone, Copy)]
-enum Candidate {
-    /// The minimal-duration profile.
-    Min,
-    /// The profile at the right end of the first blocked interval.
-    A,
-    /// The profile at the right end of the second blocked interval.
-    B,
-}
 
 impl StopPlanner {
     /// A planner for one joint per entry of `limits` (at most `MAX_JOINTS`).
@@ -80,7 +70,6 @@ impl StopPlanner {
         }
         let mut planner = Self {
             limits: stop_limits,
-            blocks: DataArrayOrVec::new(dof, Block::default()),
             trajectory: Trajectory::new(dof),
             position: DataArrayOrVec::new(dof, 0.0),
             velocity: DataArrayOrVec::new(dof, 0.0),
@@ -114,13 +103,15 @@ impl StopPlanner {
         let profiles = self.trajectory.profiles.first_mut().ok_or(StopFailed)?;
 
         // Step 1 per joint: brake into the acceleration limits, then the
-        // minimal-duration profile to zero velocity and acceleration.
-        for (((p, block), l), ((&q, &qd), &qdd)) in profiles
-            .iter_mut()
-            .zip(self.blocks.iter_mut())
-            .zip(&self.limits)
-            .zip(from.q.iter().zip(&from.qd).zip(&from.qdd))
-        {
+        // minimal-duration profile to zero velocity and acceleration, kept
+        // in the joint's profile. A target at rest blocks no interval, so a
+        // joint's block is that profile's duration alone.
+        let mut t_min = [0.0f64; MAX_JOINTS];
+        for ((p, t), (l, ((&q, &qd), &qdd))) in profiles.iter_mut().zip(&mut t_min).zip(
+            self.limits
+                .iter()
+                .zip(from.q.iter().zip(&from.qd).zip(&from.qdd)),
+        ) {
             let (a_max, a_min, j_max) = (l.acceleration_max, -l.acceleration_max, l.jerk_max);
             let (q, qd, qdd) = (f64::from(q), f64::from(qd), f64::from(qdd));
             p.brake
@@ -134,65 +125,41 @@ impl StopPlanner {
                 ..
             } = p;
             brake.finalize(&mut pos[0], &mut vel[0], &mut acc[0]);
-            let mut step1 =
-                VelocityThirdOrderStep1::new(p.v[0], p.a[0], p.vf, p.af, a_max, a_min, j_max);
-            if !step1.get_profile(p, block) {
-                return Err(StopFailed);
-            }
+            *t = step1::min_profile_to_rest(p, a_max, a_min, j_max).ok_or(StopFailed)?;
         }
 
-        // Synchronization: the earliest candidate duration that no joint
-        // blocks (Ruckig's order: minimal durations, then interval ends).
-        let mut best: Option<(f64, usize, Candidate)> = None;
-        for kind in [Candidate::Min, Candidate::A, Candidate::B] {
-            for (dof, block) in self.blocks.iter().enumerate() {
-                let t = match kind {
-                    Candidate::Min => Some(block.t_min),
-                    Candidate::A => block.a.as_ref().map(|i| i.right),
-                    Candidate::B => block.b.as_ref().map(|i| i.right),
-                };
-                let Some(t) = t.filter(|t| t.is_finite()) else {
-                    continue;
-                };
-                let earlier = best.is_none_or(|(t_best, _, _)| t < t_best);
-                if earlier && !self.blocks.iter().any(|b| b.is_blocked(t)) {
-                    best = Some((t, dof, kind));
-                }
+        // Synchronization: the earliest minimal duration that no joint
+        // blocks, the longest (Ruckig's order: the first joint that has it
+        // limits).
+        let blocks = t_min.get(..profiles.len()).ok_or(StopFailed)?;
+        let mut best: Option<(f64, usize)> = None;
+        for (joint, &t) in blocks.iter().enumerate() {
+            if !t.is_finite() {
+                continue;
+            }
+            let earlier = best.is_none_or(|(t_best, _)| t < t_best);
+            if earlier && !blocks.iter().any(|&m| t < m) {
+                best = Some((t, joint));
             }
         }
-        let (t_sync, limiting, kind) = best.ok_or(StopFailed)?;
+        let (t_sync, limiting) = best.ok_or(StopFailed)?;
         if t_sync > DURATION_MAX_S {
             return Err(StopFailed);
         }
 
-        // Step 2: the limiting joint keeps its candidate profile; every other
+        // Step 2: the limiting joint keeps its minimal profile; every other
         // joint is stretched to the same duration.
-        for (dof, ((p, block), l)) in profiles
+        for (joint, ((p, &t), l)) in profiles
             .iter_mut()
-            .zip(self.blocks.iter())
+            .zip(&t_min)
             .zip(&self.limits)
             .enumerate()
         {
-            if dof == limiting {
-                *p = match kind {
-                    Candidate::Min => block.p_min,
-                    Candidate::A => block.a.as_ref().map_or(block.p_min, |i| i.profile),
-                    Candidate::B => block.b.as_ref().map_or(block.p_min, |i| i.profile),
-                };
+            if joint == limiting {
                 continue;
             }
             let t_profile = t_sync - p.brake.duration - p.accel.duration;
-            let at = |t: f64| (t_profile - t).abs() < 2.0 * f64::EPSILON;
-            if t_sync.abs() < f64::EPSILON || at(block.t_min) {
-                *p = block.p_min;
-                continue;
-            }
-            if let Some(i) = block.a.as_ref().filter(|i| at(i.right)) {
-                *p = i.profile;
-                continue;
-            }
-            if let Some(i) = block.b.as_ref().filter(|i| at(i.right)) {
-                *p = i.profile;
+            if t_sync.abs() < f64::EPSILON || (t_profile - t).abs() < 2.0 * f64::EPSILON {
                 continue;
             }
             let (a_max, a_min, j_max) = (l.acceleration_max, -l.acceleration_max, l.jerk_max);
@@ -375,6 +342,45 @@ mod tests {
     }
 
     proptest::proptest! {
+        #[test]
+        fn step_1_finds_the_profile_and_duration_rsruckigs_step_1_and_block_do(
+            v0 in -4.0f64..4.0,
+            a0 in -12.0f64..12.0,
+            a_max in 2.0f64..20.0,
+            jerk_ratio in 2.0f64..20.0,
+            q0 in -3.0f64..3.0,
+        ) {
+            use rsruckig::block::Block;
+            use rsruckig::velocity_third_step1::VelocityThirdOrderStep1;
+            // After a brake pre-profile where |a0| exceeds the limit, as
+            // the planner calls it.
+            let (a_min, j_max) = (-a_max, a_max * jerk_ratio);
+            let mut input = Profile::default();
+            input.brake.get_velocity_brake_trajectory(a0, a_max, a_min, j_max);
+            input.set_boundary_for_velocity(q0, v0, a0, 0.0, 0.0);
+            let Profile { brake, p: pos, v: vel, a: acc, .. } = &mut input;
+            brake.finalize(&mut pos[0], &mut vel[0], &mut acc[0]);
+
+            let mut theirs = Block::default();
+            let mut step1 = VelocityThirdOrderStep1::new(
+                input.v[0], input.a[0], input.vf, input.af, a_max, a_min, j_max,
+            );
+            let mut ours = input;
+            let found = step1.get_profile(&mut input, &mut theirs);
+            let t_min = step1::min_profile_to_rest(&mut ours, a_max, a_min, j_max);
+            proptest::prop_assert_eq!(t_min.is_some(), found);
+            proptest::prop_assert!(theirs.a.is_none() && theirs.b.is_none());
+            if let Some(t_min) = t_min {
+                let p = &theirs.p_min;
+                proptest::prop_assert_eq!(t_min.to_bits(), theirs.t_min.to_bits());
+                proptest::prop_assert_eq!((ours.t, ours.t_sum, ours.j), (p.t, p.t_sum, p.j));
+                proptest::prop_assert_eq!((ours.a, ours.v, ours.p), (p.a, p.v, p.p));
+                proptest::prop_assert_eq!(ours.limits, p.limits);
+                proptest::prop_assert_eq!(ours.direction, p.direction);
+                proptest::prop_assert_eq!(ours.control_signs, p.control_signs);
+            }
+        }
+
         #[test]
         fn a_six_joint_stop_is_the_one_ruckigs_target_calculator_plans(
             seed in proptest::array::uniform6((-4.0f32..4.0, -1.0f32..1.0)),

@@ -725,10 +725,9 @@ fn the_worst_knots_have_the_stationary_points_they_are_built_for() {
     v.check_end(config.stopped_velocity_rad_s).unwrap();
 }
 
-/// The most a stop's plan may cost on the board, in the tick or in a hold
-/// of the executor: a fifth of the 1 ms period at one instruction per
-/// nanosecond (`-icount shift=0`).
-const STOP_PLAN_MAX_INSTRUCTIONS: u64 = 200_000;
+/// The most the tick that plans a stop may cost on the board: 3 % of the
+/// 1 ms period at one instruction per nanosecond (`-icount shift=0`).
+const STOP_PLAN_MAX_INSTRUCTIONS: u64 = 30_000;
 
 /// Off-path stops at speed on the board, and what they cost: an underrun
 /// plans its stop inside the tick; the session watchdog plans its stop in
@@ -838,20 +837,17 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
     // outside the tick.
     assert_eq!(field("planned_ticks"), 1, "{stop}");
     assert!(field("stopping_ticks") > 100, "{stop}");
-    // The stop's plan is the executor's costliest work (95,040–95,800
-    // instructions measured, 42 times a running tick): a fifth of the
-    // period at most, in the tick and in the main loop's hold alike.
+    // The stop's plan is the executor's costliest work (9,600–10,400
+    // instructions measured, 4.5 times a running tick; 95,800 before
+    // step 1 was ported): 3 % of the period at most.
     assert!(
         field("planned_max") * 40 <= STOP_PLAN_MAX_INSTRUCTIONS,
         "{stop}"
     );
-    assert!(
-        log_field(&receive, "hold_max") * 40 <= STOP_PLAN_MAX_INSTRUCTIONS,
-        "{receive}"
-    );
-    // The planner's frame on top of a knot check and the interrupts
-    // (10.7 KiB measured; 4.7–5.2 KiB without a stop).
-    assert!(log_field(&receive, "stack_used") < 16 * 1024, "{receive}");
+    // The watchdog's stop planned in the main loop's hold (7,880–7,920)
+    // keeps the tick as punctual as any other hold, and the planner's
+    // frames fit the running board's stack.
+    assert_preempted(&receive);
     println!(
         "board stops: the tick that plans the stop {} instructions; stopping ticks {} , {:.0} instructions mean, max {}; longest hold of the executor (the watchdog's stop planned in it) {} instructions; stack used {} B",
         field("planned_max") * 40,
