@@ -23,6 +23,7 @@ compile_error!("the MPS2 board has no drive interface: build with the `sim-plant
 
 mod gripper;
 mod plant;
+mod rx;
 mod stack;
 mod uart;
 
@@ -42,9 +43,8 @@ use cortex_m_rt::{entry, exception};
 use embedded_alloc::LlffHeap as Heap;
 
 use crate::plant::SimPlant;
-use crate::uart::{
-    log_queue, rx_queue, LogQueue, LogReader, LogWriter, RxQueue, RxReader, RxWriter, TxQueue, Uart,
-};
+use crate::rx::{rx_queue, RxPort, RxQueue, RxReader, RxWriter};
+use crate::uart::{log_queue, LogQueue, LogReader, LogWriter, TxQueue, Uart};
 
 /// Bus and SysTick clock of the MPS2 FPGA images, Hz.
 const SYSCLK_HZ: u32 = 25_000_000;

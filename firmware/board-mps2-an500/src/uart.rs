@@ -4,6 +4,8 @@
 
 use core::ptr::{read_volatile, write_volatile};
 
+use crate::rx::RxPort;
+
 /// Register offsets, bytes.
 const DATA: usize = 0x00;
 const STATE: usize = 0x04;
@@ -50,23 +52,6 @@ impl Uart {
         self.write(CTRL, CTRL_TX_EN | CTRL_RX_EN);
     }
 
-    /// Raises the receive interrupt for every byte that arrives (or, while
-    /// `on` is false, for none).
-    pub fn set_rx_interrupt(&self, on: bool) {
-        let ctrl = self.read(CTRL) & !CTRL_RX_INT_EN;
-        self.write(CTRL, if on { ctrl | CTRL_RX_INT_EN } else { ctrl });
-    }
-
-    /// Ends the receive interrupt (the byte stays to be read).
-    pub fn clear_rx_interrupt(&self) {
-        self.write(INTCLEAR, INT_RX);
-    }
-
-    /// Whether a received byte is waiting.
-    pub fn rx_ready(&self) -> bool {
-        self.read(STATE) & STATE_RX_FULL != 0
-    }
-
     /// Writes one byte if the transmit buffer has room; `false` if not.
     pub fn try_write(&self, byte: u8) -> bool {
         if self.read(STATE) & STATE_TX_FULL != 0 {
@@ -83,6 +68,33 @@ impl Uart {
             while self.read(STATE) & STATE_TX_FULL != 0 {}
             self.write(DATA, u32::from(b));
         }
+    }
+}
+
+impl RxPort for Uart {
+    fn clear_rx_interrupt(&self) {
+        self.write(INTCLEAR, INT_RX);
+    }
+
+    fn take_overrun(&self) -> bool {
+        let overrun = self.read(STATE) & STATE_RX_OVERRUN != 0;
+        if overrun {
+            self.write(STATE, STATE_RX_OVERRUN);
+        }
+        overrun
+    }
+
+    fn rx_ready(&self) -> bool {
+        self.read(STATE) & STATE_RX_FULL != 0
+    }
+
+    fn read_byte(&self) -> u8 {
+        self.read(DATA) as u8
+    }
+
+    fn set_rx_interrupt(&self, on: bool) {
+        let ctrl = self.read(CTRL) & !CTRL_RX_INT_EN;
+        self.write(CTRL, if on { ctrl | CTRL_RX_INT_EN } else { ctrl });
     }
 }
 
@@ -210,95 +222,5 @@ impl LogReader {
             }
             let _ = self.consumer.dequeue();
         }
-    }
-}
-
-/// Bytes received: the UART's receive interrupt moves each byte here as it
-/// arrives (the CMSDK UART holds one byte, 6.4 µs at 1.56 Mbaud, shorter
-/// than a tick or a knot check), and the main loop reads them without a
-/// lock. 4,095 bytes for a `RxQueue<4096>` (one slot stays free).
-pub type RxQueue<const N: usize> = heapless::spsc::Queue<u8, N>;
-
-/// The interrupt's end of an [`RxQueue`]; it alone writes the UART's
-/// receive-interrupt enable.
-pub struct RxWriter {
-    producer: heapless::spsc::Producer<'static, u8>,
-    /// The queue filled and the interrupt is off.
-    paused: bool,
-    /// Times the queue filled.
-    pub full: u32,
-    /// Bytes lost in the UART: a byte came while the last was unread
-    /// (hardware has no flow control; QEMU holds bytes back instead).
-    pub overruns: u32,
-}
-
-/// The main loop's end of an [`RxQueue`].
-pub struct RxReader {
-    consumer: heapless::spsc::Consumer<'static, u8>,
-}
-
-/// Splits `queue` into the interrupt's and the main loop's ends.
-pub fn rx_queue<const N: usize>(queue: &'static mut RxQueue<N>) -> (RxWriter, RxReader) {
-    let (producer, consumer) = queue.split();
-    (
-        RxWriter {
-            producer,
-            paused: false,
-            full: 0,
-            overruns: 0,
-        },
-        RxReader { consumer },
-    )
-}
-
-impl RxWriter {
-    /// The receive interrupt (also pended by the main loop after it read):
-    /// moves the waiting bytes from `uart` into the queue. With the queue
-    /// full it leaves the byte in the UART and turns the interrupt off
-    /// until a later call finds room. (QEMU's sender then waits; on
-    /// hardware further bytes overrun, counted, and the link's CRC and
-    /// retransmission recover the frame.)
-    pub fn on_interrupt(&mut self, uart: &Uart) {
-        uart.clear_rx_interrupt();
-        if uart.read(STATE) & STATE_RX_OVERRUN != 0 {
-            uart.write(STATE, STATE_RX_OVERRUN);
-            self.overruns = self.overruns.saturating_add(1);
-        }
-        while uart.rx_ready() {
-            if !self.producer.ready() {
-                if !self.paused {
-                    self.paused = true;
-                    self.full = self.full.saturating_add(1);
-                    uart.set_rx_interrupt(false);
-                }
-                return;
-            }
-            let _ = self.producer.enqueue(uart.read(DATA) as u8);
-        }
-        if self.paused {
-            self.paused = false;
-            uart.set_rx_interrupt(true);
-        }
-    }
-
-    /// Whether the interrupt is off for a full queue (the main loop pends
-    /// it once it has read).
-    pub fn paused(&self) -> bool {
-        self.paused
-    }
-}
-
-impl RxReader {
-    /// Takes up to `buf.len()` received bytes.
-    pub fn read(&mut self, buf: &mut [u8]) -> usize {
-        let mut n = 0;
-        for slot in buf.iter_mut() {
-            let Some(b) = self.consumer.dequeue() else {
-                break;
-            };
-            *slot = b;
-            n += 1;
-        }
-        n
     }
 }
