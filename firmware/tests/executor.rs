@@ -1180,3 +1180,58 @@ fn a_check_commits_only_the_intake_it_was_made_for() {
     );
     assert_eq!(exec.free_slots(), free);
 }
+
+/// An executor built in place (as the board builds it in its static), in
+/// memory filled with a pattern first, runs a trajectory tick for tick as
+/// one from `new` does: `init` leaves no field unwritten. And it refuses an
+/// invalid configuration with the same typed error as `try_new`.
+#[test]
+fn an_executor_built_in_place_in_dirty_memory_behaves_as_a_new_one() {
+    use std::mem::MaybeUninit;
+    let mut slot: Box<MaybeUninit<Executor>> = Box::new(MaybeUninit::uninit());
+    // SAFETY: any byte pattern may be written into a MaybeUninit.
+    unsafe {
+        std::ptr::write_bytes(
+            slot.as_mut_ptr().cast::<u8>(),
+            0xA5,
+            std::mem::size_of::<Executor>(),
+        )
+    };
+    let in_place = Executor::init(&mut slot, ControllerConfig::ur5e_default()).unwrap();
+    let mut new = Executor::new(ControllerConfig::ur5e_default());
+    let (mut plant_a, mut plant_b) = (Plant::at(&HOME), Plant::at(&HOME));
+    let knots = good_knots();
+    let telemetry = ballista_shared::message::Config {
+        telemetry_period_us: 8_000,
+        watchdog_ms: 200,
+        underrun_margin_knots: 0,
+    };
+    for (exec, plant) in [(&mut *in_place, &mut plant_a), (&mut new, &mut plant_b)] {
+        step(exec, plant, 0);
+        exec.handle(0, HostMessage::Configure(telemetry.clone()), 0)
+            .unwrap();
+        send(exec, header(3, Interpolation::Quintic), &knots, 1000).unwrap();
+    }
+    let mut telemetry_seen = 0;
+    for k in 1..1300u64 {
+        let now = k * PERIOD_US;
+        let a = step(in_place, &mut plant_a, now);
+        let b = step(&mut new, &mut plant_b, now);
+        assert_eq!(a, b, "tick {k}");
+        assert_eq!(events(in_place), events(&mut new), "tick {k}");
+        let t = in_place.take_telemetry();
+        telemetry_seen += usize::from(t.is_some());
+        assert_eq!(t, new.take_telemetry(), "tick {k}");
+    }
+    assert_eq!(in_place.stats(), new.stats());
+    assert!(telemetry_seen > 100);
+    assert_eq!(in_place.stats().trajectories_done, 1);
+
+    let mut bad = ControllerConfig::ur5e_default();
+    bad.servo_period_us = 0;
+    let mut slot: MaybeUninit<Executor> = MaybeUninit::uninit();
+    assert_eq!(
+        Executor::init(&mut slot, bad.clone()).err(),
+        Executor::try_new(bad).err()
+    );
+}

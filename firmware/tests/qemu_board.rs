@@ -583,8 +583,8 @@ fn qemu_board_tick_instruction_count() {
         max * 40,
         idle_counts as f64 * 40.0 / idle_ticks as f64
     );
-    // The boot's stack: building the statics passes through a large frame
-    // (the executor alone is ≈ 25 KiB), within the watched 64 KiB.
+    // The boot's stack: the statics are built in place (6,128 B measured;
+    // 50,648 B when the executor, ≈ 25 KiB, passed through the stack twice).
     let boot = log_line(
         &mut host,
         0,
@@ -598,7 +598,7 @@ fn qemu_board_tick_instruction_count() {
         .and_then(|n| n.parse::<u64>().ok())
         .unwrap_or_else(|| panic!("no boot stack figure in {boot}"));
     println!("board boot: stack used at boot {boot_stack} B");
-    assert!(boot_stack < 64 * 1024, "{boot}");
+    assert!(boot_stack < 8 * 1024, "{boot}");
     // The receive line follows the bench line.
     let line = log_line(&mut host, start, "bench_receive ", Duration::from_secs(30));
     let field = |name: &str| log_field(&line, name);

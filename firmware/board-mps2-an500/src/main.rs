@@ -273,6 +273,28 @@ impl WorkCost {
 }
 
 impl Servo {
+    /// Never called: the pattern lists every field without `..`, so adding
+    /// a field to `Servo` fails to compile until it is added here, and so
+    /// to `init_statics`, which writes the same list in place.
+    #[allow(dead_code)]
+    fn every_field_is_initialized(self) {
+        let Self {
+            executor: _,
+            arm: _,
+            period_us: _,
+            ticks_handled: _,
+            now_us: _,
+            release_at_us: _,
+            running: _,
+            idle: _,
+            stop_planned: _,
+            stopping: _,
+            start_late_max: _,
+            overruns: _,
+            logq: _,
+        } = self;
+    }
+
     /// One servo period, in the SysTick handler: measure, tick, command the
     /// arm and the gripper. `tick` counts SysTicks since boot; `late` is
     /// how long after its SysTick the handler began, counts.
@@ -363,9 +385,11 @@ struct Statics {
 }
 
 /// Builds the servo state, the link side and the queues in their statics
-/// (so llvm-size counts them). Out of line: the values pass through this
-/// function's frame on their way (the executor alone is ≈ 25 KiB), which
-/// is gone when it returns, instead of staying reserved in `main`'s.
+/// (so llvm-size counts them). The servo state is written in place, field
+/// by field, the executor by `Executor::init`: a value built first would
+/// pass through the stack (the executor alone is ≈ 25 KiB). Out of line:
+/// what does pass through this function's frame (the link side) is gone
+/// when it returns, instead of staying reserved in `main`'s.
 #[inline(never)]
 fn init_statics(config: ControllerConfig) -> Statics {
     let period_us = config.servo_period_us;
@@ -382,24 +406,30 @@ fn init_statics(config: ControllerConfig) -> Statics {
     // SAFETY: written once, before UART0's receive interrupt (its only
     // user) is unmasked in `main`.
     unsafe { (*RX.0.get()).write(rx_writer) };
-    // SAFETY: written once, before SysTick (the state's other user) is
-    // enabled in `main`.
+    // SAFETY: written once, every field (`Servo::every_field_is_initialized`
+    // names them all), before SysTick (the state's other user) is enabled
+    // in `main`.
     unsafe {
-        (*SERVO.0.get()).write(Servo {
-            executor: Executor::new(config),
-            arm: SimPlant::new(&HOME_RAD),
-            period_us,
-            ticks_handled: 0,
-            now_us: 0,
-            release_at_us: None,
-            running: WorkCost::default(),
-            idle: WorkCost::default(),
-            stop_planned: WorkCost::default(),
-            stopping: WorkCost::default(),
-            start_late_max: 0,
-            overruns: 0,
-            logq: log_writer,
-        });
+        let servo = (*SERVO.0.get()).as_mut_ptr();
+        // In place: a value returned by `Executor::new` would pass
+        // through this frame (the knot buffer alone is 22.5 KiB).
+        let executor = &mut *(&raw mut (*servo).executor).cast::<MaybeUninit<Executor>>();
+        // (No `expect`: formatting the error would link float formatting.)
+        if Executor::init(executor, config).is_err() {
+            panic!("the board's controller configuration is invalid");
+        }
+        (&raw mut (*servo).arm).write(SimPlant::new(&HOME_RAD));
+        (&raw mut (*servo).period_us).write(period_us);
+        (&raw mut (*servo).ticks_handled).write(0);
+        (&raw mut (*servo).now_us).write(0);
+        (&raw mut (*servo).release_at_us).write(None);
+        (&raw mut (*servo).running).write(WorkCost::default());
+        (&raw mut (*servo).idle).write(WorkCost::default());
+        (&raw mut (*servo).stop_planned).write(WorkCost::default());
+        (&raw mut (*servo).stopping).write(WorkCost::default());
+        (&raw mut (*servo).start_late_max).write(0);
+        (&raw mut (*servo).overruns).write(0);
+        (&raw mut (*servo).logq).write(log_writer);
     }
     Statics {
         link,
@@ -411,8 +441,8 @@ fn init_statics(config: ControllerConfig) -> Statics {
 
 #[entry]
 fn main() -> ! {
-    // The boot's own stack use is measured too: building the statics
-    // passes them through `init_statics`' frame.
+    // The boot's own stack use is measured too (what building the statics
+    // passes through the stack).
     stack::paint();
     {
         static mut HEAP_MEM: [MaybeUninit<u8>; HEAP_BYTES] = [MaybeUninit::uninit(); HEAP_BYTES];
