@@ -129,8 +129,9 @@ impl StopPlanner {
         }
 
         // Synchronization: the earliest minimal duration that no joint
-        // blocks, the longest (Ruckig's order: the first joint that has it
-        // limits).
+        // blocks, the longest. The first joint that has it limits (Ruckig's
+        // sort picks the last); joints tied with it keep their minimal
+        // profiles too, so which of them limits changes nothing.
         let blocks = t_min.get(..profiles.len()).ok_or(StopFailed)?;
         let mut best: Option<(f64, usize)> = None;
         for (joint, &t) in blocks.iter().enumerate() {
@@ -155,13 +156,19 @@ impl StopPlanner {
             .zip(&self.limits)
             .enumerate()
         {
-            if joint == limiting {
+            // A joint whose own minimal duration (its brake pre-profile
+            // included) is the stop's keeps its minimal profile. (Ruckig
+            // compares the duration less the brake pre-profile with it, so
+            // a joint tied with the limiting one after a brake went to step
+            // 2 at exactly its minimal duration, where step 2 finds no
+            // profile, and the stop failed.)
+            if joint == limiting
+                || t_sync.abs() < f64::EPSILON
+                || (t_sync - t).abs() < 2.0 * f64::EPSILON
+            {
                 continue;
             }
             let t_profile = t_sync - p.brake.duration - p.accel.duration;
-            if t_sync.abs() < f64::EPSILON || (t_profile - t).abs() < 2.0 * f64::EPSILON {
-                continue;
-            }
             let (a_max, a_min, j_max) = (l.acceleration_max, -l.acceleration_max, l.jerk_max);
             if !step2::velocity_profile_of_duration(p, t_profile, a_max, a_min, j_max) {
                 return Err(StopFailed);
@@ -341,7 +348,58 @@ mod tests {
         assert!(ours.v[7].abs() < 1e-8 && ours.a[7].abs() < 1e-8);
     }
 
+    #[test]
+    fn joints_tied_in_their_stop_time_after_a_brake_pre_profile_stop_together() {
+        // Two joints alike, each accelerating beyond its limit (a brake
+        // pre-profile first): the joint that does not limit has the stop's
+        // duration as its own minimal one, and keeps its minimal profile.
+        let limits = [limit(8.0, 80.0), limit(8.0, 80.0)];
+        let mut from = JointState::default();
+        for j in 0..2 {
+            from.qd[j] = -0.5;
+            from.qdd[j] = 9.0;
+        }
+        let mut planner = StopPlanner::new(&limits);
+        let duration = planner.plan(&from).unwrap();
+        let mut single = StopPlanner::new(&limits[..1]);
+        assert_eq!(duration.to_bits(), single.plan(&from).unwrap().to_bits());
+        let (mut both, mut one) = (JointState::default(), JointState::default());
+        for k in 0..=20 {
+            let t = duration * f64::from(k) / 20.0;
+            planner.sample(t, &mut both);
+            single.sample(t, &mut one);
+            assert_eq!(
+                (both.q[0], both.qd[0], both.qdd[0]),
+                (one.q[0], one.qd[0], one.qdd[0])
+            );
+            assert_eq!(
+                (both.q[1], both.qd[1], both.qdd[1]),
+                (one.q[0], one.qd[0], one.qdd[0])
+            );
+        }
+    }
+
     proptest::proptest! {
+        #[test]
+        fn joints_alike_or_nearly_alike_stop_together(
+            v0 in -3.0f32..3.0,
+            a_ratio in 1.001f32..1.5,
+            dv in proptest::prop_oneof![proptest::strategy::Just(0.0f32), -1e-5f32..1e-5],
+        ) {
+            // The second joint's speed equal, or a few ulp to 10 µrad/s
+            // off: its minimal duration ties with the first's or falls a
+            // hair short, and it is stretched by that hair.
+            let limits = [limit(8.0, 80.0), limit(8.0, 80.0)];
+            let mut from = JointState::default();
+            from.qd[0] = v0;
+            from.qd[1] = v0 + dv;
+            from.qdd[0] = 8.0 * a_ratio * -v0.signum();
+            from.qdd[1] = from.qdd[0];
+            let mut planner = StopPlanner::new(&limits);
+            let duration = planner.plan(&from);
+            proptest::prop_assert!(duration.is_ok(), "from {:?}", from);
+        }
+
         #[test]
         fn step_1_finds_the_profile_and_duration_rsruckigs_step_1_and_block_do(
             v0 in -4.0f64..4.0,
