@@ -1226,6 +1226,9 @@ fn an_executor_built_in_place_in_dirty_memory_behaves_as_a_new_one() {
     assert_eq!(in_place.stats(), new.stats());
     assert!(telemetry_seen > 100);
     assert_eq!(in_place.stats().trajectories_done, 1);
+    // SAFETY: `init` returned Ok; dropped once (a MaybeUninit never drops
+    // its contents: the planner's buffers would leak).
+    unsafe { slot.assume_init_drop() };
 
     let mut bad = ControllerConfig::ur5e_default();
     bad.servo_period_us = 0;
