@@ -12,7 +12,7 @@
 //!   (validation, segment check, buffering): `*measured_knot_ingestion*`,
 //!   Ir divided by the 256 knots. The segment check's worst case:
 //!   `*measured_worst_segment_checks*`, Ir divided by the 64 pairs. The
-//!   tick that plans a stop (the executor's costliest):
+//!   tick that plans a stop (the costliest tick measured):
 //!   `*measured_stop_planning_ticks*`, Ir divided by the 16 stops.
 
 use std::hint::black_box;
@@ -134,13 +134,14 @@ fn running_executor_at(ticks: u32) -> (Executor, Measured, u64) {
 }
 
 /// Executors stopped by [`measured_stop_planning_ticks`]: at 100, 300, …
-/// ticks into the sweep, each in its own state of speed and acceleration.
+/// ticks into the sweep, each in its own state of speed and acceleration
+/// (at most 0.154 rad/s, all six joints alike, no brake pre-profile: a
+/// sample of ordinary stops, not a search for the costliest).
 const STOPS: u32 = 16;
 
 /// One tick of each executor with a measurement 0.5 rad off its command
 /// (past the 0.1 rad path tolerance): a following-error fault, whose stop
-/// the tick plans. The worst tick the executor has; Ir divided by
-/// [`STOPS`].
+/// the tick plans: the costliest tick measured; Ir divided by [`STOPS`].
 #[inline(never)]
 fn measured_stop_planning_ticks(stopped: &mut [(Executor, Measured, u64)]) {
     for (exec, m, now) in stopped.iter_mut() {

@@ -294,7 +294,8 @@ impl Executor {
     /// why the configuration is invalid (and leaves `slot` as it was). A
     /// board builds its executor in a static this way: a value that `new`
     /// returns is built on the stack and copied, and the knot buffer alone
-    /// is 22.5 KiB.
+    /// is 22.5 KiB. (An executor already in `slot` is overwritten, not
+    /// dropped.)
     pub fn init(
         slot: &mut MaybeUninit<Self>,
         config: ControllerConfig,
@@ -302,78 +303,39 @@ impl Executor {
         config.validate()?;
         let planner = StopPlanner::new(&config.limits);
         let telemetry_every = telemetry_ticks(config.telemetry_period_us, config.servo_period_us);
-        let e = slot.as_mut_ptr();
-        // SAFETY: `e` points to `slot`, valid for writes and aligned; each
-        // field is written once (`every_field_is_initialized` names them
-        // all, so a new field cannot be missed here without also being
-        // added there), and only then is `slot` read.
-        unsafe {
-            (&raw mut (*e).dof).write(usize::from(config.dof));
-            (&raw mut (*e).config).write(config);
-            // Empty: the storage stays uninitialized, nothing is copied.
-            (&raw mut (*e).buffer).write(KnotBuffer::new());
-            (&raw mut (*e).phase).write(Phase::Idle);
-            (&raw mut (*e).active).write(None);
-            (&raw mut (*e).pending).write(None);
-            (&raw mut (*e).clock).write(Clock::default());
-            (&raw mut (*e).scale).write(SpeedScale::full());
-            (&raw mut (*e).scale_target_q16).write(ONE_Q16);
-            (&raw mut (*e).stop).write(Stop::None);
-            (&raw mut (*e).planner).write(planner);
-            (&raw mut (*e).cmd).write(JointState::default());
-            (&raw mut (*e).sample).write(JointState::default());
-            (&raw mut (*e).hold_valid).write(false);
-            (&raw mut (*e).hold_next_measurement).write(false);
-            (&raw mut (*e).meas_q).write([0.0; MAX_JOINTS]);
-            (&raw mut (*e).meas_qd).write([0.0; MAX_JOINTS]);
-            (&raw mut (*e).gripper).write(GripperState::Closed);
-            (&raw mut (*e).open_at_us).write(None);
-            (&raw mut (*e).hold_scale).write(false);
-            (&raw mut (*e).last_tick_us).write(0);
-            (&raw mut (*e).events).write(Deque::new());
-            (&raw mut (*e).telemetry).write(None);
-            (&raw mut (*e).telemetry_every).write(telemetry_every);
-            (&raw mut (*e).telemetry_countdown).write(telemetry_every);
-            (&raw mut (*e).stats).write(ExecutorStats::default());
-            (&raw mut (*e).epoch).write(0);
-            Ok(slot.assume_init_mut())
-        }
-    }
-
-    /// Never called: the pattern lists every field without `..`, so adding
-    /// a field to `Executor` fails to compile until it is added here, and
-    /// so to [`Executor::init`], which writes the same list.
-    #[allow(dead_code)]
-    fn every_field_is_initialized(self) {
-        let Self {
-            config: _,
-            dof: _,
-            buffer: _,
-            phase: _,
-            active: _,
-            pending: _,
-            clock: _,
-            scale: _,
-            scale_target_q16: _,
-            stop: _,
-            planner: _,
-            cmd: _,
-            sample: _,
-            hold_valid: _,
-            hold_next_measurement: _,
-            meas_q: _,
-            meas_qd: _,
-            gripper: _,
-            open_at_us: _,
-            hold_scale: _,
-            last_tick_us: _,
-            events: _,
-            telemetry: _,
-            telemetry_every: _,
-            telemetry_countdown: _,
-            stats: _,
-            epoch: _,
-        } = self;
+        // One struct expression, so the compiler sees every field set. An
+        // optimized build writes it straight into `slot`, the knot buffer's
+        // storage left uninitialized (the board's boot stack, which its
+        // QEMU test bounds at 8 KiB, shows it).
+        Ok(slot.write(Self {
+            dof: usize::from(config.dof),
+            config,
+            buffer: KnotBuffer::new(),
+            phase: Phase::Idle,
+            active: None,
+            pending: None,
+            clock: Clock::default(),
+            scale: SpeedScale::full(),
+            scale_target_q16: ONE_Q16,
+            stop: Stop::None,
+            planner,
+            cmd: JointState::default(),
+            sample: JointState::default(),
+            hold_valid: false,
+            hold_next_measurement: false,
+            meas_q: [0.0; MAX_JOINTS],
+            meas_qd: [0.0; MAX_JOINTS],
+            gripper: GripperState::Closed,
+            open_at_us: None,
+            hold_scale: false,
+            last_tick_us: 0,
+            events: Deque::new(),
+            telemetry: None,
+            telemetry_every,
+            telemetry_countdown: telemetry_every,
+            stats: ExecutorStats::default(),
+            epoch: 0,
+        }))
     }
 
     /// The configuration in force (including changes from `Configure`).

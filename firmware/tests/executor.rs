@@ -1183,7 +1183,7 @@ fn a_check_commits_only_the_intake_it_was_made_for() {
 
 /// An executor built in place (as the board builds it in its static), in
 /// memory filled with a pattern first, runs a trajectory tick for tick as
-/// one from `new` does: `init` leaves no field unwritten. And it refuses an
+/// one from `new` does, telemetry and events included. And it refuses an
 /// invalid configuration with the same typed error as `try_new`.
 #[test]
 fn an_executor_built_in_place_in_dirty_memory_behaves_as_a_new_one() {

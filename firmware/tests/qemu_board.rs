@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use ballista_shared::link::LinkConfig;
 use ballista_shared::message::{
-    ControllerMessage, Event, HostMessage, StartTime, TrajectoryHeader,
+    ControllerMessage, Event, HostMessage, Phase, StartTime, TrajectoryHeader,
 };
 use ballista_shared::session::{HostEvent, HostSession};
 use ballista_shared::units::{
@@ -583,7 +583,7 @@ fn qemu_board_tick_instruction_count() {
         max * 40,
         idle_counts as f64 * 40.0 / idle_ticks as f64
     );
-    // The boot's stack: the statics are built in place (6,128 B measured;
+    // The boot's stack: the statics are built in place (6,120 B measured;
     // 50,648 B when the executor, ≈ 25 KiB, passed through the stack twice).
     let boot = log_line(
         &mut host,
@@ -770,6 +770,20 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
         "underrun at {underrun_at} µs"
     );
 
+    // The board's stop counts after the underrun's stop: the second
+    // bench_stop line after its end (log lines and events travel apart).
+    let after_underrun = {
+        let start = host.log_lines.len();
+        let _ = log_line(&mut host, start, "bench_stop ", Duration::from_secs(60));
+        let start = host.log_lines.len();
+        log_line(&mut host, start, "bench_stop ", Duration::from_secs(60))
+    };
+    assert_eq!(
+        log_field(&after_underrun, "planned_ticks"),
+        1,
+        "{after_underrun}"
+    );
+
     // The watchdog: 50 ms, and the host goes silent once the next
     // trajectory runs.
     host.configure(50);
@@ -778,23 +792,32 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
     let knots = cosine_knots(&at_rest, 2.55, 5_000);
     begin(&mut host, 46, None);
     send_knots(&mut host, 46, &knots[..256]);
-    host.pump_until("trajectory 46 started", Duration::from_secs(30), |h| {
-        h.events().any(|e| {
-            matches!(
-                e,
-                Event::TrajectoryStarted {
-                    trajectory_id: 46,
-                    ..
-                }
-            )
+    // Near its peak speed (0.67 of it at 0.6 s) before the host goes
+    // silent.
+    let path_time = |h: &Host| {
+        h.messages.iter().rev().find_map(|m| match m {
+            ControllerMessage::Telemetry(t)
+                if t.trajectory_id == 46 && t.phase == Phase::Running =>
+            {
+                Some(t.path_time_us)
+            }
+            _ => None,
         })
+    };
+    host.pump_until("trajectory 46 at 0.6 s", Duration::from_secs(30), |h| {
+        path_time(h).is_some_and(|t| t >= 600_000)
     });
     // Silent until the telemetry ends (the board sends it only within a
     // session, and the watchdog closed it), then a new session, which
     // receives the events that waited.
+    let silent_since = Instant::now();
     let mut last_telemetry = Instant::now();
     let mut seen = host.messages.len();
     while last_telemetry.elapsed() < Duration::from_millis(500) {
+        assert!(
+            silent_since.elapsed() < Duration::from_secs(30),
+            "the watchdog did not end the session"
+        );
         host.listen();
         if host.messages[seen..]
             .iter()
@@ -804,6 +827,20 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
         }
         seen = host.messages.len();
     }
+    // The last telemetry the session carried: the arm still at speed.
+    let qd_cmd = host
+        .messages
+        .iter()
+        .rev()
+        .find_map(|m| match m {
+            ControllerMessage::Telemetry(t) => Some(t.qd_cmd_rad_s[0]),
+            _ => None,
+        })
+        .unwrap();
+    assert!(
+        qd_cmd.abs() > 0.4,
+        "joint 0 at {qd_cmd} rad/s when the watchdog stopped it"
+    );
     host.reconnect();
     host.pump_until("the watchdog's stop", Duration::from_secs(30), |h| {
         h.events()
@@ -836,20 +873,27 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
     // The underrun's tick planned a stop; the watchdog's was planned
     // outside the tick.
     assert_eq!(field("planned_ticks"), 1, "{stop}");
-    assert!(field("stopping_ticks") > 100, "{stop}");
-    // The stop's plan is the executor's costliest work (9,600–10,400
-    // instructions measured, 4.5 times a running tick; 95,800 before
+    // Both stops ran their course (about 0.19 s and 0.17 s).
+    let underrun_stop_ticks = log_field(&after_underrun, "stopping_ticks");
+    assert!(underrun_stop_ticks > 100, "{after_underrun}");
+    assert!(
+        field("stopping_ticks") > underrun_stop_ticks + 100,
+        "{stop}"
+    );
+    // The tick that plans the stop is the costliest tick measured
+    // (9,600–10,400 instructions, 4.5 times a running tick; 95,800 before
     // step 1 was ported): 3 % of the period at most.
     assert!(
         field("planned_max") * 40 <= STOP_PLAN_MAX_INSTRUCTIONS,
         "{stop}"
     );
-    // The watchdog's stop planned in the main loop's hold (7,880–7,920)
-    // keeps the tick as punctual as any other hold, and the planner's
-    // frames fit the running board's stack.
+    // The watchdog's stop planned in the main loop's hold (7,880–7,920,
+    // read modulo a SysTick period like every hold) stays within the
+    // bound of every other hold, and the planner's frames fit the running
+    // board's stack.
     assert_preempted(&receive);
     println!(
-        "board stops: the tick that plans the stop {} instructions; stopping ticks {} , {:.0} instructions mean, max {}; longest hold of the executor (the watchdog's stop planned in it) {} instructions; stack used {} B",
+        "board stops: the tick that plans the stop {} instructions; stopping ticks {} , {:.0} instructions mean, max {}; longest hold of the executor (the watchdog's stop from {qd_cmd:.2} rad/s planned in it) {} instructions; stack used {} B",
         field("planned_max") * 40,
         field("stopping_ticks"),
         field("stopping_counts") as f64 * 40.0 / field("stopping_ticks") as f64,

@@ -108,7 +108,7 @@ static RX: RxCell = RxCell(UnsafeCell::new(MaybeUninit::uninit()));
 /// release state, the clock and the tick's costs; and the text log, which
 /// both sides write.
 struct Servo {
-    executor: Executor,
+    executor: &'static mut Executor,
     arm: SimPlant,
     period_us: u32,
     /// Ticks handled; the controller's clock is this count × the period.
@@ -143,6 +143,16 @@ unsafe impl Sync for ServoCell {}
 
 static SERVO: ServoCell = ServoCell(UnsafeCell::new(MaybeUninit::uninit()));
 
+/// The executor's storage (≈ 25 KiB), built in place by `Executor::init`
+/// in `init_statics`; then reached only through the servo state.
+struct ExecutorCell(UnsafeCell<MaybeUninit<Executor>>);
+
+// SAFETY: one core; `init_statics` takes the one reference to it, which the
+// servo state then holds.
+unsafe impl Sync for ExecutorCell {}
+
+static EXECUTOR: ExecutorCell = ExecutorCell(UnsafeCell::new(MaybeUninit::uninit()));
+
 /// Runs `f` on the servo state from the main loop, SysTick masked (BASEPRI
 /// at its priority; Timer0 and the receive interrupt still run). A tick due
 /// meanwhile starts when `f` returns. The longest hold is logged
@@ -172,7 +182,7 @@ struct SharedExecutor;
 
 impl ExecutorAccess for SharedExecutor {
     fn with<R>(&mut self, f: impl FnOnce(&mut Executor) -> R) -> R {
-        with_servo(|s| f(&mut s.executor))
+        with_servo(|s| f(s.executor))
     }
 }
 
@@ -273,28 +283,6 @@ impl WorkCost {
 }
 
 impl Servo {
-    /// Never called: the pattern lists every field without `..`, so adding
-    /// a field to `Servo` fails to compile until it is added here, and so
-    /// to `init_statics`, which writes the same list in place.
-    #[allow(dead_code)]
-    fn every_field_is_initialized(self) {
-        let Self {
-            executor: _,
-            arm: _,
-            period_us: _,
-            ticks_handled: _,
-            now_us: _,
-            release_at_us: _,
-            running: _,
-            idle: _,
-            stop_planned: _,
-            stopping: _,
-            start_late_max: _,
-            overruns: _,
-            logq: _,
-        } = self;
-    }
-
     /// One servo period, in the SysTick handler: measure, tick, command the
     /// arm and the gripper. `tick` counts SysTicks since boot; `late` is
     /// how long after its SysTick the handler began, counts.
@@ -384,12 +372,12 @@ struct Statics {
     rx_reader: RxReader,
 }
 
-/// Builds the servo state, the link side and the queues in their statics
-/// (so llvm-size counts them). The servo state is written in place, field
-/// by field, the executor by `Executor::init`: a value built first would
-/// pass through the stack (the executor alone is ≈ 25 KiB). Out of line:
-/// what does pass through this function's frame (the link side) is gone
-/// when it returns, instead of staying reserved in `main`'s.
+/// Builds the executor, the servo state, the link side and the queues in
+/// their statics (so llvm-size counts them). The executor is built in
+/// place by `Executor::init`: a value built first would pass through the
+/// stack (it is ≈ 25 KiB). Out of line: what does pass through this
+/// function's frame (the link side) is gone when it returns, instead of
+/// staying reserved in `main`'s.
 #[inline(never)]
 fn init_statics(config: ControllerConfig) -> Statics {
     let period_us = config.servo_period_us;
@@ -406,30 +394,34 @@ fn init_statics(config: ControllerConfig) -> Statics {
     // SAFETY: written once, before UART0's receive interrupt (its only
     // user) is unmasked in `main`.
     unsafe { (*RX.0.get()).write(rx_writer) };
-    // SAFETY: written once, every field (`Servo::every_field_is_initialized`
-    // names them all), before SysTick (the state's other user) is enabled
-    // in `main`.
+    // SAFETY: the one reference to the executor's storage, taken once
+    // here; SysTick, which reaches it through the servo state, is not yet
+    // enabled.
+    let slot = unsafe { &mut *EXECUTOR.0.get() };
+    // In place: a value returned by `Executor::new` would pass through the
+    // stack (the knot buffer alone is 22.5 KiB). (No `expect`: formatting
+    // the error would link float formatting.)
+    let Ok(executor) = Executor::init(slot, config) else {
+        panic!("the board's controller configuration is invalid");
+    };
+    // SAFETY: written once, before SysTick (the state's other user) is
+    // enabled in `main`.
     unsafe {
-        let servo = (*SERVO.0.get()).as_mut_ptr();
-        // In place: a value returned by `Executor::new` would pass
-        // through this frame (the knot buffer alone is 22.5 KiB).
-        let executor = &mut *(&raw mut (*servo).executor).cast::<MaybeUninit<Executor>>();
-        // (No `expect`: formatting the error would link float formatting.)
-        if Executor::init(executor, config).is_err() {
-            panic!("the board's controller configuration is invalid");
-        }
-        (&raw mut (*servo).arm).write(SimPlant::new(&HOME_RAD));
-        (&raw mut (*servo).period_us).write(period_us);
-        (&raw mut (*servo).ticks_handled).write(0);
-        (&raw mut (*servo).now_us).write(0);
-        (&raw mut (*servo).release_at_us).write(None);
-        (&raw mut (*servo).running).write(WorkCost::default());
-        (&raw mut (*servo).idle).write(WorkCost::default());
-        (&raw mut (*servo).stop_planned).write(WorkCost::default());
-        (&raw mut (*servo).stopping).write(WorkCost::default());
-        (&raw mut (*servo).start_late_max).write(0);
-        (&raw mut (*servo).overruns).write(0);
-        (&raw mut (*servo).logq).write(log_writer);
+        (*SERVO.0.get()).write(Servo {
+            executor,
+            arm: SimPlant::new(&HOME_RAD),
+            period_us,
+            ticks_handled: 0,
+            now_us: 0,
+            release_at_us: None,
+            running: WorkCost::default(),
+            idle: WorkCost::default(),
+            stop_planned: WorkCost::default(),
+            stopping: WorkCost::default(),
+            start_late_max: 0,
+            overruns: 0,
+            logq: log_writer,
+        });
     }
     Statics {
         link,

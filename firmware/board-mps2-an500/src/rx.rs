@@ -74,20 +74,27 @@ impl RxWriter {
         if uart.take_overrun() {
             self.overruns = self.overruns.saturating_add(1);
         }
-        while uart.rx_ready() {
-            if !self.producer.ready() {
-                if !self.paused {
-                    self.paused = true;
-                    self.full = self.full.saturating_add(1);
-                    uart.set_rx_interrupt(false);
+        loop {
+            while uart.rx_ready() {
+                if !self.producer.ready() {
+                    if !self.paused {
+                        self.paused = true;
+                        self.full = self.full.saturating_add(1);
+                        uart.set_rx_interrupt(false);
+                    }
+                    return;
                 }
+                let _ = self.producer.enqueue(uart.read_byte());
+            }
+            if !self.paused {
                 return;
             }
-            let _ = self.producer.enqueue(uart.read_byte());
-        }
-        if self.paused {
             self.paused = false;
             uart.set_rx_interrupt(true);
+            // A byte that came after the last look, while the interrupt
+            // was still off, raised no request, and turning it on raises
+            // none (CMSDK): look once more. (Otherwise, with QEMU's sender
+            // waiting on it, nothing would ever take it.)
         }
     }
 
