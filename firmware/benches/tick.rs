@@ -13,7 +13,9 @@
 //!   Ir divided by the 256 knots. The segment check's worst case:
 //!   `*measured_worst_segment_checks*`, Ir divided by the 64 pairs. The
 //!   tick that plans a stop (the costliest tick measured):
-//!   `*measured_stop_planning_ticks*`, Ir divided by the 16 stops.
+//!   `*measured_stop_planning_ticks*` (a slow sweep) and
+//!   `*measured_fast_stop_planning_ticks*` (each joint near its limits),
+//!   Ir divided by the 16 stops of each.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -63,6 +65,50 @@ fn knots() -> Vec<Knot> {
         .collect()
 }
 
+/// 255 segments of 10 ms, rest to rest from HOME in 2.55 s: each joint its
+/// own cosine, one or two periods, up to 0.95 of its speed limit (π rad/s)
+/// and 0.96 of its acceleration limit (8 to 15 rad/s²).
+fn fast_knots() -> Vec<Knot> {
+    // (amplitude rad, periods in the 2.55 s)
+    const JOINTS: [(f32, f32); 6] = [
+        (0.62, 2.0),
+        (2.3, 1.0),
+        (0.75, 2.0),
+        (1.1, 2.0),
+        (2.3, 1.0),
+        (1.0, 2.0),
+    ];
+    let end_s = 2.55f32;
+    (0..256u32)
+        .map(|k| {
+            let t = k as f32 * 0.01;
+            let last = k == 255;
+            let w = |j: usize| 2.0 * std::f32::consts::PI * JOINTS[j].1 / end_s;
+            let q: Vec<f32> = (0..6)
+                .map(|j| HOME[j] + JOINTS[j].0 * 0.5 * (1.0 - (w(j) * t).cos()))
+                .collect();
+            let qd: Vec<f32> = (0..6)
+                .map(|j| {
+                    if last {
+                        0.0
+                    } else {
+                        JOINTS[j].0 * 0.5 * w(j) * (w(j) * t).sin()
+                    }
+                })
+                .collect();
+            let qdd: Vec<f32> = (0..6)
+                .map(|j| JOINTS[j].0 * 0.5 * w(j) * w(j) * (w(j) * t).cos())
+                .collect();
+            Knot {
+                t_us: k * 10_000,
+                q_rad: joint_vector(&q),
+                qd_rad_s: joint_vector(&qd),
+                qdd_rad_s2: joint_vector(&qdd),
+            }
+        })
+        .collect()
+}
+
 fn header(tolerances: Tolerances) -> TrajectoryHeader {
     TrajectoryHeader {
         trajectory_id: 1,
@@ -75,14 +121,19 @@ fn header(tolerances: Tolerances) -> TrajectoryHeader {
 }
 
 fn messages() -> Vec<HostMessage> {
-    let knots = knots();
+    messages_of(knots(), true)
+}
+
+/// A trajectory's messages: begin, the release (with `release`), its knots
+/// in frames of 4, end.
+fn messages_of(knots: Vec<Knot>, release: bool) -> Vec<HostMessage> {
     let tolerances = Tolerances {
         path_tolerance_rad: joint_vector(&[0.1; 6]),
         goal_tolerance_rad: joint_vector(&[0.01; 6]),
         goal_time_tolerance_us: 100_000,
     };
     let mut out = vec![HostMessage::TrajectoryBegin(header(tolerances))];
-    out.push(HostMessage::ReleaseArm {
+    out.extend(release.then(|| HostMessage::ReleaseArm {
         trajectory_id: 1,
         release: ReleaseEvent {
             // After the measured window: armed, checked every tick, not fired.
@@ -92,7 +143,7 @@ fn messages() -> Vec<HostMessage> {
             lead_us: 10_000,
             mode: ReleaseMode::Timed,
         },
-    });
+    }));
     for (i, chunk) in knots.chunks(4).enumerate() {
         out.push(HostMessage::TrajectoryKnots {
             trajectory_id: 1,
@@ -114,13 +165,18 @@ fn running_executor() -> (Executor, Measured, u64) {
 
 /// An executor `ticks` ticks into the trajectory.
 fn running_executor_at(ticks: u32) -> (Executor, Measured, u64) {
+    running_executor_on(messages(), ticks)
+}
+
+/// An executor `ticks` ticks into the trajectory of `messages`.
+fn running_executor_on(messages: Vec<HostMessage>, ticks: u32) -> (Executor, Measured, u64) {
     let mut exec = Executor::new(ControllerConfig::ur5e_default());
     let mut m = Measured {
         q_rad: joint_vector(&HOME),
         qd_rad_s: joint_vector(&[0.0; 6]),
     };
     exec.tick(0, &m);
-    for msg in messages() {
+    for msg in messages {
         exec.handle(0, msg, 0).unwrap();
     }
     let mut now = 0;
@@ -144,6 +200,19 @@ const STOPS: u32 = 16;
 /// the tick plans: the costliest tick measured; Ir divided by [`STOPS`].
 #[inline(never)]
 fn measured_stop_planning_ticks(stopped: &mut [(Executor, Measured, u64)]) {
+    fault_each(stopped);
+}
+
+/// The same on [`fast_knots`], 100, 250, …, 2,350 ticks in: every joint in
+/// its own state, up to 2.8 rad/s and near its acceleration limit.
+#[inline(never)]
+fn measured_fast_stop_planning_ticks(stopped: &mut [(Executor, Measured, u64)]) {
+    // Not the same body as the other: the linker would fold the two.
+    black_box("fast");
+    fault_each(stopped);
+}
+
+fn fault_each(stopped: &mut [(Executor, Measured, u64)]) {
     for (exec, m, now) in stopped.iter_mut() {
         *now += 1000;
         m.q_rad[0] += 0.5;
@@ -277,7 +346,11 @@ fn main() {
             .map(|i| running_executor_at(100 + 200 * i))
             .collect();
         measured_stop_planning_ticks(&mut stopped);
-        for (exec, _, _) in &stopped {
+        let mut fast: Vec<_> = (0..STOPS)
+            .map(|i| running_executor_on(messages_of(fast_knots(), false), 100 + 150 * i))
+            .collect();
+        measured_fast_stop_planning_ticks(&mut fast);
+        for (exec, _, _) in stopped.iter().chain(&fast) {
             assert_eq!((exec.stats().faults, exec.stats().off_path_stops), (1, 1));
             assert_eq!(exec.phase(), ballista_shared::message::Phase::Stopping);
         }
