@@ -29,6 +29,8 @@ use ballista_shared::units::{
 };
 use ballista_shared::MAX_FRAME_LEN;
 
+#[path = "support/cosine.rs"]
+mod cosine;
 #[path = "support/worst_segment.rs"]
 mod worst_segment;
 
@@ -66,47 +68,19 @@ fn knots() -> Vec<Knot> {
 }
 
 /// 255 segments of 10 ms, rest to rest from HOME in 2.55 s: each joint its
-/// own cosine, one or two periods, up to 0.95 of its speed limit (π rad/s)
-/// and 0.96 of its acceleration limit (8 to 15 rad/s²).
+/// own cosine, out and back once or twice, up to 0.95 of its speed limit
+/// (π rad/s) and 0.96 of its acceleration limit (8 to 15 rad/s²).
 fn fast_knots() -> Vec<Knot> {
-    // (amplitude rad, periods in the 2.55 s)
+    // (amplitude rad, half periods in the 2.55 s)
     const JOINTS: [(f32, f32); 6] = [
-        (0.62, 2.0),
-        (2.3, 1.0),
-        (0.75, 2.0),
-        (1.1, 2.0),
-        (2.3, 1.0),
-        (1.0, 2.0),
+        (0.62, 4.0),
+        (2.3, 2.0),
+        (0.75, 4.0),
+        (1.1, 4.0),
+        (2.3, 2.0),
+        (1.0, 4.0),
     ];
-    let end_s = 2.55f32;
-    (0..256u32)
-        .map(|k| {
-            let t = k as f32 * 0.01;
-            let last = k == 255;
-            let w = |j: usize| 2.0 * std::f32::consts::PI * JOINTS[j].1 / end_s;
-            let q: Vec<f32> = (0..6)
-                .map(|j| HOME[j] + JOINTS[j].0 * 0.5 * (1.0 - (w(j) * t).cos()))
-                .collect();
-            let qd: Vec<f32> = (0..6)
-                .map(|j| {
-                    if last {
-                        0.0
-                    } else {
-                        JOINTS[j].0 * 0.5 * w(j) * (w(j) * t).sin()
-                    }
-                })
-                .collect();
-            let qdd: Vec<f32> = (0..6)
-                .map(|j| JOINTS[j].0 * 0.5 * w(j) * w(j) * (w(j) * t).cos())
-                .collect();
-            Knot {
-                t_us: k * 10_000,
-                q_rad: joint_vector(&q),
-                qd_rad_s: joint_vector(&qd),
-                qdd_rad_s2: joint_vector(&qdd),
-            }
-        })
-        .collect()
+    cosine::cosine_knots(&HOME, &JOINTS, 2.55, 10_000)
 }
 
 fn header(tolerances: Tolerances) -> TrajectoryHeader {

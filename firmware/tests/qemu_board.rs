@@ -26,6 +26,8 @@ use ballista_shared::units::{
 };
 use ballista_shared::MAX_FRAME_LEN;
 
+#[path = "../benches/support/cosine.rs"]
+mod cosine;
 #[path = "../benches/support/worst_segment.rs"]
 mod worst_segment;
 
@@ -106,35 +108,8 @@ fn throw_knots() -> Vec<Knot> {
 /// Rest to rest from `from` by AMP in `duration_s`, a cosine profile, knots
 /// every `step_us`.
 fn cosine_knots(from: &[f32; 6], duration_s: f32, step_us: u32) -> Vec<Knot> {
-    let w = std::f32::consts::PI / duration_s;
-    let n = (duration_s * 1e6) as u32 / step_us;
-    (0..=n)
-        .map(|k| {
-            let t = (k * step_us) as f32 * 1e-6;
-            let last = k == n;
-            let q: Vec<f32> = (0..6)
-                .map(|j| from[j] + AMP[j] * 0.5 * (1.0 - (w * t).cos()))
-                .collect();
-            let qd: Vec<f32> = (0..6)
-                .map(|j| {
-                    if last {
-                        0.0
-                    } else {
-                        AMP[j] * 0.5 * w * (w * t).sin()
-                    }
-                })
-                .collect();
-            let qdd: Vec<f32> = (0..6)
-                .map(|j| AMP[j] * 0.5 * w * w * (w * t).cos())
-                .collect();
-            Knot {
-                t_us: k * step_us,
-                q_rad: joint_vector(&q),
-                qd_rad_s: joint_vector(&qd),
-                qdd_rad_s2: joint_vector(&qdd),
-            }
-        })
-        .collect()
+    let joints = std::array::from_fn(|j| (AMP[j], 1.0));
+    cosine::cosine_knots(from, &joints, duration_s, step_us)
 }
 
 /// Segments of the knot check's worst case, every other one (two cannot
