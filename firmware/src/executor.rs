@@ -306,7 +306,7 @@ impl Executor {
         // One struct expression, so the compiler sees every field set. An
         // optimized build writes it straight into `slot`, the knot buffer's
         // storage left uninitialized (the board's boot stack, which its
-        // QEMU test bounds at 8 KiB, shows it).
+        // QEMU throw test bounds at 8 KiB, shows it).
         Ok(slot.write(Self {
             dof: usize::from(config.dof),
             config,

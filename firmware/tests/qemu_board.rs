@@ -493,6 +493,23 @@ fn qemu_board_handshakes_throws_and_reports_release_and_done() {
         switched.abs_diff(fired_at) <= 20,
         "output switched at {switched} µs, planned {fired_at} µs: {armed:?}"
     );
+    // The boot's stack: the statics are built in place (6,120 B measured;
+    // 50,648 B when the executor, ≈ 25 KiB, passed through the stack twice,
+    // and 29,848 B in a review's build that copied it once).
+    let boot = log_line(
+        &mut host,
+        0,
+        "ballista mps2-an500 boot",
+        Duration::from_secs(5),
+    );
+    let boot_stack = boot
+        .split("stack used at boot ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse::<u64>().ok())
+        .unwrap_or_else(|| panic!("no boot stack figure in {boot}"));
+    println!("board boot: stack used at boot {boot_stack} B");
+    assert!(boot_stack < 8 * 1024, "{boot}");
 }
 
 /// The first board log line from index `start` on that begins with
@@ -558,22 +575,6 @@ fn qemu_board_tick_instruction_count() {
         max * 40,
         idle_counts as f64 * 40.0 / idle_ticks as f64
     );
-    // The boot's stack: the statics are built in place (6,120 B measured;
-    // 50,648 B when the executor, ≈ 25 KiB, passed through the stack twice).
-    let boot = log_line(
-        &mut host,
-        0,
-        "ballista mps2-an500 boot",
-        Duration::from_secs(5),
-    );
-    let boot_stack = boot
-        .split("stack used at boot ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|n| n.parse::<u64>().ok())
-        .unwrap_or_else(|| panic!("no boot stack figure in {boot}"));
-    println!("board boot: stack used at boot {boot_stack} B");
-    assert!(boot_stack < 8 * 1024, "{boot}");
     // The receive line follows the bench line.
     let line = log_line(&mut host, start, "bench_receive ", Duration::from_secs(30));
     let field = |name: &str| log_field(&line, name);
@@ -759,16 +760,19 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
         "{after_underrun}"
     );
 
-    // The watchdog: 50 ms, and the host goes silent once the next
-    // trajectory runs.
-    host.configure(50);
+    // The watchdog: 300 ms of the board's time, and the host goes silent
+    // once the next trajectory runs near its peak speed. Until then the
+    // host's heartbeat keeps the session, every 50 ms of real time: QEMU
+    // at `shift=0` runs 4–10 times slower than real time here, and the
+    // margin holds for one up to 6 times faster.
+    host.configure(300);
     // From where the stop left the arm.
     let at_rest = host.telemetry_after_stop();
     let knots = cosine_knots(&at_rest, 2.55, 5_000);
     begin(&mut host, 46, None);
     send_knots(&mut host, 46, &knots[..256]);
-    // Near its peak speed (0.67 of it at 0.6 s) before the host goes
-    // silent.
+    // Near its peak speed (0.67 of it at 0.6 s, 0.89 at 0.9 s, about when
+    // the watchdog ends the session) before the host goes silent.
     let path_time = |h: &Host| {
         h.messages.iter().rev().find_map(|m| match m {
             ControllerMessage::Telemetry(t)
