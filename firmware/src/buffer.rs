@@ -7,7 +7,7 @@ use heapless::Deque;
 use crate::config::KNOT_CAPACITY;
 
 /// A knot as stored: fixed arrays (absent derivatives are zero), so 256 of
-/// them fit in 22.5 KiB.
+/// them fit in 22 KiB (22,528 B).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct StoredKnot {
     /// Time since the trajectory start, µs.

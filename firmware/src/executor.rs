@@ -294,7 +294,7 @@ impl Executor {
     /// why the configuration is invalid (and leaves `slot` as it was). A
     /// board builds its executor in a static this way: a value that `new`
     /// returns is built on the stack and copied, and the knot buffer alone
-    /// is 22.5 KiB. (An executor already in `slot` is overwritten, not
+    /// is 22 KiB. (An executor already in `slot` is overwritten, not
     /// dropped.)
     pub fn init(
         slot: &mut MaybeUninit<Self>,

@@ -399,7 +399,7 @@ fn init_statics(config: ControllerConfig) -> Statics {
     // enabled.
     let slot = unsafe { &mut *EXECUTOR.0.get() };
     // In place: a value returned by `Executor::new` would pass through the
-    // stack (the knot buffer alone is 22.5 KiB). (No `expect`: formatting
+    // stack (the knot buffer alone is 22 KiB). (No `expect`: formatting
     // the error would link float formatting.)
     let Ok(executor) = Executor::init(slot, config) else {
         panic!("the board's controller configuration is invalid");
