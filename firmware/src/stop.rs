@@ -129,22 +129,20 @@ impl StopPlanner {
         }
 
         // Synchronization: the earliest minimal duration that no joint
-        // blocks, the longest. The first joint that has it limits (Ruckig's
-        // sort picks the last); joints tied with it keep their minimal
-        // profiles too, so which of them limits changes nothing.
+        // blocks, which with no interval blocked is the longest finite one
+        // (a joint that needs longer blocks it). The first joint that has it
+        // limits (Ruckig's sort picks the last); joints tied with it keep
+        // their minimal profiles too, so which of them limits changes
+        // nothing.
         let blocks = t_min.get(..profiles.len()).ok_or(StopFailed)?;
         let mut best: Option<(f64, usize)> = None;
         for (joint, &t) in blocks.iter().enumerate() {
-            if !t.is_finite() {
-                continue;
-            }
-            let earlier = best.is_none_or(|(t_best, _)| t < t_best);
-            if earlier && !blocks.iter().any(|&m| t < m) {
+            if t.is_finite() && best.is_none_or(|(t_best, _)| t > t_best) {
                 best = Some((t, joint));
             }
         }
         let (t_sync, limiting) = best.ok_or(StopFailed)?;
-        if t_sync > DURATION_MAX_S {
+        if t_sync > DURATION_MAX_S || blocks.iter().any(|&m| m > t_sync) {
             return Err(StopFailed);
         }
 
@@ -162,10 +160,7 @@ impl StopPlanner {
             // a joint tied with the limiting one after a brake went to step
             // 2 at exactly its minimal duration, where step 2 finds no
             // profile, and the stop failed.)
-            if joint == limiting
-                || t_sync.abs() < f64::EPSILON
-                || (t_sync - t).abs() < 2.0 * f64::EPSILON
-            {
+            if joint == limiting || (t_sync - t).abs() < 2.0 * f64::EPSILON {
                 continue;
             }
             let t_profile = t_sync - p.brake.duration - p.accel.duration;

@@ -94,15 +94,30 @@ static RX_PAUSED: AtomicBool = AtomicBool::new(false);
 static RX_FULL: AtomicU32 = AtomicU32::new(0);
 static RX_OVERRUNS: AtomicU32 = AtomicU32::new(0);
 
+/// A static written once at init, before the interrupt that uses it is
+/// enabled, and then used from one context at a time, as each such static
+/// says.
+struct Slot<T>(UnsafeCell<MaybeUninit<T>>);
+
+// SAFETY: one core, and each `Slot` static is used as its comment says:
+// written once before its other user can run, then never from two
+// contexts at once.
+unsafe impl<T> Sync for Slot<T> {}
+
+impl<T> Slot<T> {
+    const fn uninit() -> Self {
+        Self(UnsafeCell::new(MaybeUninit::uninit()))
+    }
+
+    /// The storage; reading or writing it must keep the static's rule.
+    fn get(&self) -> *mut MaybeUninit<T> {
+        self.0.get()
+    }
+}
+
 /// The receive interrupt's end of the byte queue, written once before the
 /// interrupt is unmasked; then used only by it.
-struct RxCell(UnsafeCell<MaybeUninit<RxWriter>>);
-
-// SAFETY: one core; only the UART0 receive handler uses the cell once it
-// is written.
-unsafe impl Sync for RxCell {}
-
-static RX: RxCell = RxCell(UnsafeCell::new(MaybeUninit::uninit()));
+static RX: Slot<RxWriter> = Slot::uninit();
 
 /// What the servo tick owns: the executor, the arm, the gripper output's
 /// release state, the clock and the tick's costs; and the text log, which
@@ -134,24 +149,14 @@ struct Servo {
 }
 
 /// The servo state, written once before SysTick is enabled; then used by
-/// the SysTick handler, and by the main loop only through [`with_servo`].
-struct ServoCell(UnsafeCell<MaybeUninit<Servo>>);
-
-// SAFETY: one core; the main loop reaches the cell only with SysTick, the
-// only other user, masked (`with_servo`).
-unsafe impl Sync for ServoCell {}
-
-static SERVO: ServoCell = ServoCell(UnsafeCell::new(MaybeUninit::uninit()));
+/// the SysTick handler, and by the main loop only through [`with_servo`],
+/// with SysTick masked.
+static SERVO: Slot<Servo> = Slot::uninit();
 
 /// The executor's storage (≈ 25 KiB), built in place by `Executor::init`
-/// in `init_statics`; then reached only through the servo state.
-struct ExecutorCell(UnsafeCell<MaybeUninit<Executor>>);
-
-// SAFETY: one core; `init_statics` takes the one reference to it, which the
-// servo state then holds.
-unsafe impl Sync for ExecutorCell {}
-
-static EXECUTOR: ExecutorCell = ExecutorCell(UnsafeCell::new(MaybeUninit::uninit()));
+/// in `init_statics`, which takes the one reference to it; then reached
+/// only through the servo state.
+static EXECUTOR: Slot<Executor> = Slot::uninit();
 
 /// Runs `f` on the servo state from the main loop, SysTick masked (BASEPRI
 /// at its priority; Timer0 and the receive interrupt still run). A tick due
@@ -166,7 +171,7 @@ fn with_servo<R>(f: impl FnOnce(&mut Servo) -> R) -> R {
     let before = SYST::get_current();
     // SAFETY: SysTick is masked, and the state was written before its
     // interrupt was enabled (`main`).
-    let r = f(unsafe { (*SERVO.0.get()).assume_init_mut() });
+    let r = f(unsafe { (*SERVO.get()).assume_init_mut() });
     HOLD_MAX.fetch_max(
         counts_between(before, SYST::get_current()),
         Ordering::Relaxed,
@@ -192,7 +197,7 @@ fn SysTick() {
     let late = counts_into_tick();
     // SAFETY: the main loop reaches the state only with SysTick masked, and
     // it was written before this interrupt was enabled.
-    let servo = unsafe { (*SERVO.0.get()).assume_init_mut() };
+    let servo = unsafe { (*SERVO.get()).assume_init_mut() };
     servo.tick(tick, late);
 }
 
@@ -213,7 +218,7 @@ unsafe fn DefaultHandler(irqn: i16) {
         // SAFETY: written before this interrupt was unmasked, used only here;
         // the UART's receive side and interrupt registers are this
         // handler's (the main loop transmits).
-        let writer = unsafe { (*RX.0.get()).assume_init_mut() };
+        let writer = unsafe { (*RX.get()).assume_init_mut() };
         writer.on_interrupt(&unsafe { Uart::new(UART0) });
         RX_PAUSED.store(writer.paused(), Ordering::Release);
         RX_FULL.store(writer.full, Ordering::Relaxed);
@@ -393,11 +398,11 @@ fn init_statics(config: ControllerConfig) -> Statics {
     let (rx_writer, rx_reader) = rx_queue(received);
     // SAFETY: written once, before UART0's receive interrupt (its only
     // user) is unmasked in `main`.
-    unsafe { (*RX.0.get()).write(rx_writer) };
+    unsafe { (*RX.get()).write(rx_writer) };
     // SAFETY: the one reference to the executor's storage, taken once
     // here; SysTick, which reaches it through the servo state, is not yet
     // enabled.
-    let slot = unsafe { &mut *EXECUTOR.0.get() };
+    let slot = unsafe { &mut *EXECUTOR.get() };
     // In place: a value returned by `Executor::new` would pass through the
     // stack (the knot buffer alone is 22 KiB). (No `expect`: formatting
     // the error would link float formatting.)
@@ -407,7 +412,7 @@ fn init_statics(config: ControllerConfig) -> Statics {
     // SAFETY: written once, before SysTick (the state's other user) is
     // enabled in `main`.
     unsafe {
-        (*SERVO.0.get()).write(Servo {
+        (*SERVO.get()).write(Servo {
             executor,
             arm: SimPlant::new(&HOME_RAD),
             period_us,
