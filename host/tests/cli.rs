@@ -479,6 +479,44 @@ fn vision_commands_refuse_bad_arguments_and_write_nothing() {
     );
 }
 
+/// `validate-grasps --gripper` names the tools in its report, and only
+/// `suction-parallel` adds the second tool.
+#[test]
+fn validate_grasps_reports_its_tools() {
+    for (gripper, second) in [("suction", false), ("suction-parallel", true)] {
+        let run = ballista(&[
+            "validate-grasps",
+            "--scenes",
+            "4",
+            "--width",
+            "320",
+            "--gripper",
+            gripper,
+            "--json",
+        ]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        assert!(r["gripper"]["suction"]["cup_radius_m"].is_f64(), "{r}");
+        assert_eq!(
+            r["second_tool"]["parallel"]["max_opening_m"].is_f64(),
+            second,
+            "{r}"
+        );
+        assert_eq!(r["second_tool"].is_null(), !second, "{r}");
+        for class in ["bottle", "can"] {
+            let n = r[class]["parallel_grasps"].as_u64().unwrap();
+            assert!(
+                n <= r[class]["classified_correctly"].as_u64().unwrap(),
+                "{r}"
+            );
+        }
+    }
+}
+
 /// The parallel gripper's 2-D pipeline (`--gripper parallel` with detections)
 /// goes through the same approach check as the depth pipeline: a grasp
 /// that clears the generated bin is valid, and the same grasp with the bin's
@@ -593,6 +631,7 @@ fn parallel_grasps_from_boxes_are_checked_against_the_bin_walls() {
     );
     let free = grasp(&camera);
     assert_eq!(free["valid"], true, "{free}");
+    assert_eq!(free["tool"], "parallel", "{free}");
     // A box over the whole 640 × 400 image first in the file (too wide to
     // grasp) does not push the valid grasp out of `--max 1`.
     let both = dir.join("both.json");

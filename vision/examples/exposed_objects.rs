@@ -19,11 +19,12 @@
 //!
 //! `-v` prints every region overlapping an exposed object, not only the main
 //! one; `--only 3,17,42` looks at these scene indices only; `--even` uses the
-//! piles of `validate-grasps --mixes even`.
+//! piles of `validate-grasps --mixes even`; `--two-tools` adds the parallel
+//! gripper of `validate-grasps --gripper suction-parallel`.
 
 use ballista_vision::grasp::collision::BinWalls;
 use ballista_vision::grasp::{
-    estimate, explain, EstimatorConfig, Explanation, Frame, RegionOutcome,
+    estimate, explain, EstimatorConfig, Explanation, Frame, Gripper, RegionOutcome,
 };
 use ballista_vision::scene::objects::ObjectClass;
 use ballista_vision::scene::{bop, generate_scene, Annotation, SceneConfig, Sensor, View};
@@ -112,8 +113,14 @@ fn main() {
         .unwrap_or(1000);
     let seed: u64 = nums.get(1).map(|s| s.parse().expect("seed")).unwrap_or(1);
     let sensor = Sensor::zivid().with_width(960);
+    // `--two-tools`: `validate-grasps --gripper suction-parallel`.
+    let second_tool = args
+        .iter()
+        .any(|a| a == "--two-tools")
+        .then_some(Gripper::PARALLEL);
     let cfg = EstimatorConfig {
         sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+        second_tool,
         ..EstimatorConfig::default()
     };
     // Per class: runs, valid, runs with an exposed object, valid among those.

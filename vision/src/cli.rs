@@ -23,6 +23,20 @@ pub enum GripperArg {
     Suction,
     /// Two-finger parallel gripper.
     Parallel,
+    /// A suction cup, and a parallel gripper beside it for cans standing on
+    /// a narrow side where the cup finds no valid grasp.
+    SuctionParallel,
+}
+
+impl GripperArg {
+    /// The estimator's tools: (gripper, second tool).
+    fn tools(self) -> (Gripper, Option<Gripper>) {
+        match self {
+            Self::Suction => (Gripper::SUCTION, None),
+            Self::Parallel => (Gripper::PARALLEL, None),
+            Self::SuctionParallel => (Gripper::SUCTION, Some(Gripper::PARALLEL)),
+        }
+    }
 }
 
 /// Class choice on the command line.
@@ -148,6 +162,10 @@ pub enum VisionCommand {
         /// objects in every pile).
         #[arg(long, default_value = "random")]
         mixes: validate::Mixes,
+        /// Tools: suction (the seed's protocol), or suction-parallel (a
+        /// parallel gripper beside the cup for cans standing on a narrow side).
+        #[arg(long, value_enum, default_value = "suction")]
+        gripper: GripperArg,
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
@@ -351,6 +369,7 @@ impl VisionCommand {
                                 valid: check.is_ok(),
                                 reason: check.err(),
                                 score: det.score,
+                                tool: crate::grasp::Tool::Parallel,
                                 opening_width_m: Some(r.opening_width_m),
                                 pixel: r.centre_px,
                             };
@@ -374,11 +393,10 @@ impl VisionCommand {
                     }
                 } else {
                     let walls = info.bin.as_ref().map(BinWalls::new).transpose()?;
+                    let (gripper, second_tool) = gripper.tools();
                     let cfg = EstimatorConfig {
-                        gripper: match gripper {
-                            GripperArg::Suction => Gripper::SUCTION,
-                            GripperArg::Parallel => Gripper::PARALLEL,
-                        },
+                        gripper,
+                        second_tool,
                         sigma_at_1m_m: sigma_mm_at_1m / 1000.0,
                         ..EstimatorConfig::default()
                     };
@@ -405,6 +423,7 @@ impl VisionCommand {
                 sensor,
                 width,
                 mixes,
+                gripper,
                 json,
             } => {
                 anyhow::ensure!(
@@ -420,7 +439,10 @@ impl VisionCommand {
                     "--width {width} must be 64..=8192"
                 );
                 let sensor = Sensor::by_name(&sensor)?.with_width(width);
+                let (gripper, second_tool) = gripper.tools();
                 let cfg = EstimatorConfig {
+                    gripper,
+                    second_tool,
                     sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
                     ..EstimatorConfig::default()
                 };

@@ -17,7 +17,7 @@
 //! the generated scenes do that.
 
 use crate::grasp::collision::BinWalls;
-use crate::grasp::{estimate, EstimatorConfig, Frame};
+use crate::grasp::{estimate, EstimatorConfig, Frame, Gripper, Tool};
 use crate::scene::objects::{ObjectClass, Shape};
 use crate::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -172,6 +172,10 @@ pub struct ClassReport {
     pub valid_where_exposed: usize,
     /// `valid_where_exposed / runs_with_exposed_object`, %.
     pub valid_grasps_where_exposed_pct: f64,
+    /// Correctly classified grasps the parallel gripper executes (cans on
+    /// a narrow side, with a second tool), measured against
+    /// [`can_edge_references`] as well.
+    pub parallel_grasps: usize,
 }
 
 /// The seed's Statement 2 ("at least one valid grasp is found in bin-picking
@@ -204,6 +208,10 @@ pub struct ValidationReport {
     pub seed: u64,
     /// How the piles mix the classes.
     pub mixes: Mixes,
+    /// The estimator's gripper.
+    pub gripper: Gripper,
+    /// Its second tool, if any ([`EstimatorConfig::second_tool`]).
+    pub second_tool: Option<Gripper>,
 }
 
 /// The ground-truth object whose origin is nearest to a grasp's position
@@ -277,6 +285,69 @@ pub fn can_references(
     out
 }
 
+/// The 8 reference grasps of a parallel gripper on a can standing on a
+/// narrow side: on each narrow face (±x, the 120 × 32 mm sides; ±y, the
+/// 80 × 32 mm ends), at the object origin projected onto it, approaching
+/// along its inward normal, the fingers closing across the broad faces
+/// (grasp x along ±z of the object).
+pub fn can_edge_references(
+    camera_T_object: &Isometry3<f64>,
+    half_extents_m: &[f64; 3],
+) -> [Isometry3<f64>; 8] {
+    let rot = camera_T_object.rotation;
+    let o = Point3::from(camera_T_object.translation.vector);
+    let mut out = [Isometry3::identity(); 8];
+    let mut i = 0;
+    for (axis, half) in [
+        (Vector3::x(), half_extents_m[0]),
+        (Vector3::y(), half_extents_m[1]),
+    ] {
+        for s in [1.0, -1.0] {
+            let n = rot * axis * s;
+            let p = o + n * half;
+            let z = -n;
+            for t in [1.0, -1.0] {
+                let x = rot * Vector3::z() * t;
+                out[i] = pose(&p, x, z.cross(&x), z);
+                i += 1;
+            }
+        }
+    }
+    out
+}
+
+/// Error of a grasp against the nearest (in rotation) reference grasp of
+/// the object it was matched to: (position mm, rotation degrees). A bottle
+/// has one reference ([`bottle_reference`]); a can the 4 of
+/// [`can_references`], and for a parallel gripper also the 8 of
+/// [`can_edge_references`] (a suction cup cannot hold a narrow face).
+#[allow(non_snake_case)] // frame names follow the project convention
+pub fn reference_errors(
+    g: &crate::grasp::Grasp,
+    camera_T_object: &Isometry3<f64>,
+    shape: &Shape,
+) -> (f64, f64) {
+    match *shape {
+        Shape::Bottle(b) => errors(
+            &g.camera_T_grasp,
+            &bottle_reference(camera_T_object, &g.camera_T_grasp, b.body_radius_m),
+        ),
+        Shape::Cuboid { half_extents_m } => {
+            let edge = can_edge_references(camera_T_object, &half_extents_m);
+            let edge: &[Isometry3<f64>] = match g.tool {
+                Tool::Parallel => &edge,
+                Tool::Suction => &[],
+            };
+            can_references(camera_T_object, &half_extents_m)
+                .iter()
+                .chain(edge)
+                .map(|r| errors(&g.camera_T_grasp, r))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("four references")
+        }
+    }
+}
+
 /// Runs the protocol on `scenes` scenes of `mixes`; `progress` is called
 /// after each scene.
 pub fn run(
@@ -295,6 +366,7 @@ pub fn run(
     let mut correct = [0usize; 2];
     let mut exposed_runs = [0usize; 2];
     let mut valid_exposed = [0usize; 2];
+    let mut parallel = [0usize; 2];
     let (mut any_scenes, mut any_valid, mut any_correct) = (0usize, 0usize, 0usize);
     for i in 0..scenes {
         let preset = mixes.preset(preset_max_objects(i, scenes));
@@ -341,21 +413,14 @@ pub fn run(
                 continue;
             }
             correct[ci] += 1;
-            let (dp, da) = match scene.objects[nearest.object_index].shape {
-                Shape::Bottle(b) => errors(
-                    &g.camera_T_grasp,
-                    &bottle_reference(&nearest.camera_T_object, &g.camera_T_grasp, b.body_radius_m),
-                ),
-                Shape::Cuboid { half_extents_m } => {
-                    can_references(&nearest.camera_T_object, &half_extents_m)
-                        .iter()
-                        .map(|r| errors(&g.camera_T_grasp, r))
-                        .min_by(|a, b| a.1.total_cmp(&b.1))
-                        .expect("four references")
-                }
-            };
+            let (dp, da) = reference_errors(
+                g,
+                &nearest.camera_T_object,
+                &scene.objects[nearest.object_index].shape,
+            );
             pos[ci].push(dp);
             rot[ci].push(da);
+            parallel[ci] += usize::from(g.tool == Tool::Parallel);
         }
         progress(i + 1);
     }
@@ -373,6 +438,7 @@ pub fn run(
         valid_where_exposed: valid_exposed[ci],
         valid_grasps_where_exposed_pct: 100.0 * valid_exposed[ci] as f64
             / exposed_runs[ci].max(1) as f64,
+        parallel_grasps: parallel[ci],
     };
     ValidationReport {
         bottle: report(0),
@@ -386,6 +452,8 @@ pub fn run(
         scenes,
         seed,
         mixes,
+        gripper: cfg.gripper,
+        second_tool: cfg.second_tool,
     }
 }
 
@@ -462,6 +530,22 @@ pub fn format_table(r: &ValidationReport) -> String {
             "mixes: a random bottle share per pile, every pile the preset's maximum\n"
         }
     });
+    let tool = |g: &Gripper| match g.tool() {
+        Tool::Suction => "suction cup",
+        Tool::Parallel => "parallel gripper",
+    };
+    s.push_str(&format!(
+        "tools: {}{}; parallel-gripper grasps: {} bottle, {} can\n",
+        tool(&r.gripper),
+        match r.second_tool.filter(|g| g.tool() == Tool::Parallel) {
+            Some(_) if r.gripper.tool() == Tool::Suction => {
+                ", and a parallel gripper for cans on a narrow side"
+            }
+            _ => "",
+        },
+        r.bottle.parallel_grasps,
+        r.can.parallel_grasps
+    ));
     s
 }
 
@@ -500,10 +584,84 @@ mod tests {
             // Approach points into the can.
             assert!(z.z * local.translation.vector.z < 0.0);
         }
-        for i in 0..4 {
-            for j in i + 1..4 {
-                assert!(refs[i].rotation.angle_to(&refs[j].rotation) > 1.0);
+        assert_rotations_apart(&refs);
+    }
+
+    /// Every two of `refs` more than a radian apart in rotation.
+    fn assert_rotations_apart(refs: &[Isometry3<f64>]) {
+        for (i, a) in refs.iter().enumerate() {
+            for b in &refs[i + 1..] {
+                assert!(a.rotation.angle_to(&b.rotation) > 1.0);
             }
+        }
+    }
+
+    #[test]
+    fn can_edge_references_are_on_the_narrow_faces_closing_across_the_broad_ones() {
+        let camera_T_object = Isometry3::from_parts(
+            Translation3::new(0.1, -0.05, 1.2),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        );
+        let h = [0.04, 0.06, 0.016];
+        let refs = can_edge_references(&camera_T_object, &h);
+        let mut faces = [0usize; 4];
+        for r in &refs {
+            let local = camera_T_object.inverse() * r;
+            let t = local.translation.vector;
+            let (x, z) = (local.rotation * Vector3::x(), local.rotation * Vector3::z());
+            // On the centre of a narrow face, the approach along its inward normal.
+            let face = if t.x.abs() > 1e-9 {
+                assert!((t.x.abs() - h[0]).abs() < 1e-12 && t.y.abs() < 1e-12);
+                assert!((z - Vector3::new(-t.x.signum(), 0.0, 0.0)).norm() < 1e-12);
+                usize::from(t.x < 0.0)
+            } else {
+                assert!((t.y.abs() - h[1]).abs() < 1e-12);
+                assert!((z - Vector3::new(0.0, -t.y.signum(), 0.0)).norm() < 1e-12);
+                2 + usize::from(t.y < 0.0)
+            };
+            faces[face] += 1;
+            assert!(t.z.abs() < 1e-12);
+            // Fingers closing across the broad faces; a right-handed frame.
+            assert!((x.z.abs() - 1.0).abs() < 1e-12);
+            assert!((r.rotation.to_rotation_matrix().matrix().determinant() - 1.0).abs() < 1e-12);
+        }
+        assert_eq!(faces, [2, 2, 2, 2]);
+        assert_rotations_apart(&refs);
+    }
+
+    /// A parallel grasp on a narrow face is measured against the narrow
+    /// faces' references; the same pose for a suction cup is at least 90°
+    /// from every broad-face reference.
+    #[test]
+    fn narrow_face_references_apply_to_the_parallel_gripper_only() {
+        let camera_T_object = Isometry3::from_parts(
+            Translation3::new(0.0, 0.05, 1.1),
+            UnitQuaternion::from_euler_angles(-0.4, 0.1, 0.7),
+        );
+        let h = [0.04, 0.06, 0.016];
+        let shape = Shape::Cuboid { half_extents_m: h };
+        let at = can_edge_references(&camera_T_object, &h)[5];
+        let mut g = crate::grasp::Grasp {
+            class: ObjectClass::Can,
+            camera_T_grasp: at,
+            valid: true,
+            reason: None,
+            score: 0.0,
+            tool: Tool::Parallel,
+            opening_width_m: Some(0.042),
+            pixel: [0.0, 0.0],
+        };
+        let (dp, da) = reference_errors(&g, &camera_T_object, &shape);
+        assert!(dp < 1e-9 && da < 1e-6, "{dp} mm, {da}°");
+        g.tool = Tool::Suction;
+        let (_, da) = reference_errors(&g, &camera_T_object, &shape);
+        assert!(da >= 90.0 - 1e-6, "{da}°");
+        // A broad-face grasp keeps its reference with either tool.
+        g.camera_T_grasp = can_references(&camera_T_object, &h)[2];
+        for tool in [Tool::Suction, Tool::Parallel] {
+            g.tool = tool;
+            let (dp, da) = reference_errors(&g, &camera_T_object, &shape);
+            assert!(dp < 1e-9 && da < 1e-6, "{tool:?}: {dp} mm, {da}°");
         }
     }
 

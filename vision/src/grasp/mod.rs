@@ -56,7 +56,25 @@ pub enum Gripper {
     },
 }
 
+/// Which kind of tool executes a grasp.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tool {
+    /// A suction cup.
+    Suction,
+    /// A two-finger parallel gripper.
+    Parallel,
+}
+
 impl Gripper {
+    /// The kind of tool.
+    pub fn tool(&self) -> Tool {
+        match self {
+            Self::Suction { .. } => Tool::Suction,
+            Self::Parallel { .. } => Tool::Parallel,
+        }
+    }
+
     /// A Schmalz-class suction gripper: 15 mm cup on a 20 mm radius tool.
     pub const SUCTION: Self = Self::Suction {
         cup_radius_m: 0.015,
@@ -92,6 +110,15 @@ pub struct EstimatorConfig {
     pub can_half_extents_m: [f64; 3],
     /// The gripper.
     pub gripper: Gripper,
+    /// A parallel gripper the cell carries beside a suction `gripper` (a
+    /// tool changer or a dual tool, as the seed's cell has a Robotiq 2F-140
+    /// beside its Schmalz cup). It is used only where `gripper` finds no
+    /// valid grasp, for a can standing on a narrow side: its top face is too
+    /// narrow for a cup, and the fingers close across the broad faces from
+    /// above ([`Tool::Parallel`] grasps). A primary parallel `gripper` makes
+    /// those grasps itself; a suction second tool is ignored.
+    #[serde(default)]
+    pub second_tool: Option<Gripper>,
     /// Expected depth noise σ at 1 m of the sensor, metres (scales with z²).
     pub sigma_at_1m_m: f64,
     /// Largest tilt of the approach from vertical, radians.
@@ -102,12 +129,24 @@ pub struct EstimatorConfig {
     pub max_candidates: usize,
 }
 
+impl EstimatorConfig {
+    /// The parallel gripper that grasps a can standing on a narrow side:
+    /// `gripper` when it is one, else a parallel `second_tool`.
+    pub fn edge_gripper(&self) -> Option<Gripper> {
+        [Some(self.gripper), self.second_tool]
+            .into_iter()
+            .flatten()
+            .find(|g| g.tool() == Tool::Parallel)
+    }
+}
+
 impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             bottle: BottleModel::HALF_LITRE,
             can_half_extents_m: CAN_HALF_EXTENTS_M,
             gripper: Gripper::SUCTION,
+            second_tool: None,
             sigma_at_1m_m: 60e-6,
             max_tilt_rad: 60f64.to_radians(),
             size_tolerance_m: 0.008,
@@ -129,6 +168,8 @@ pub struct Grasp {
     pub reason: Option<InvalidReason>,
     /// Higher is better (height of the grasp point above the pile's lowest, metres).
     pub score: f64,
+    /// The tool that executes it.
+    pub tool: Tool,
     /// Gripper opening for a parallel gripper, metres.
     pub opening_width_m: Option<f64>,
     /// Image pixel of the grasp point, in the camera file's convention
@@ -162,7 +203,13 @@ struct Hypothesis {
     finger_depth_m: f64,
     /// For a can face: where else on it a suction cup may go.
     face: Option<FaceArea>,
+    /// A can standing on a narrow side, for [`EstimatorConfig::edge_gripper`].
+    edge: bool,
 }
+
+/// How far a parallel gripper's fingers reach below the top face of a can
+/// standing on a narrow side, metres (its pads close on the broad faces).
+pub const EDGE_FINGER_DEPTH_M: f64 = 0.025;
 
 /// The part of a can face a suction cup may be placed on, around the face
 /// centre: offsets along the long and short axes that keep the cup's lip on
@@ -390,6 +437,7 @@ fn try_bottle(
         half_width_m: b.body_radius_m,
         finger_depth_m: b.body_radius_m,
         face: None,
+        edge: false,
     })
 }
 
@@ -479,6 +527,18 @@ impl FaceSpans<'_, '_> {
         (above, level)
     }
 
+    /// Centre of the face along axis `e` when the inlier span `lo..hi`,
+    /// erosion included, has the model length `full`: the midpoint.
+    fn full_centre(
+        &self,
+        span: (Vector3<f64>, f64, f64, Vector3<f64>, f64, f64),
+        full: f64,
+    ) -> Option<f64> {
+        let (e, lo, hi, f, _, _) = span;
+        let erosion_m = border_erosion_m(self.frame.intrinsics, &self.centre, &e, &f);
+        ((hi - lo + erosion_m - full).abs() <= self.tol_m).then_some((lo + hi) / 2.0)
+    }
+
     /// Centre of the face along axis `e`, from the inlier span `lo..hi` and
     /// the model length `full`: the midpoint when the span has the full
     /// length; when it is shorter because an object lying on the face covers
@@ -490,12 +550,12 @@ impl FaceSpans<'_, '_> {
         span: (Vector3<f64>, f64, f64, Vector3<f64>, f64, f64),
         full: f64,
     ) -> Option<f64> {
+        if let Some(mid) = self.full_centre(span, full) {
+            return Some(mid);
+        }
         let (e, lo, hi, f, f0, f1) = span;
         let erosion_m = border_erosion_m(self.frame.intrinsics, &self.centre, &e, &f);
         let measured = hi - lo + erosion_m;
-        if (measured - full).abs() <= self.tol_m {
-            return Some((lo + hi) / 2.0);
-        }
         if measured > full || measured < MIN_COVERED_SPAN_FRACTION * full {
             return None;
         }
@@ -686,14 +746,27 @@ fn try_can(
     // The long side along either principal axis (a covered face may be
     // shorter than it is wide); the first assignment that explains both
     // spans wins.
-    let (long_axis, long_mid, short_axis, short_mid) = [(e1_span, e2_span), (e2_span, e1_span)]
-        .into_iter()
-        .find_map(|(l, s)| {
-            let lm = face.axis_centre(l, 2.0 * h[1])?;
-            let sm = face.axis_centre(s, 2.0 * h[0])?;
-            Some((l.0, lm, s.0, sm))
+    let assignments = [(e1_span, e2_span), (e2_span, e1_span)];
+    let broad = assignments.into_iter().find_map(|(l, s)| {
+        let lm = face.axis_centre(l, 2.0 * h[1])?;
+        let sm = face.axis_centre(s, 2.0 * h[0])?;
+        Some((l.0, lm, s.0, sm, false))
+    });
+    // Not a broad face: with a parallel gripper, the narrow face on top of
+    // a can standing on its side (120 × 32 mm) or end (80 × 32 mm), seen
+    // whole; the fingers' clearance check then finds the drops beside it.
+    let edge = || {
+        cfg.edge_gripper()?;
+        [2.0 * h[1], 2.0 * h[0]].into_iter().find_map(|long| {
+            assignments.into_iter().find_map(|(l, s)| {
+                let lm = face.full_centre(l, long)?;
+                let sm = face.full_centre(s, 2.0 * h[2])?;
+                Some((l.0, lm, s.0, sm, true))
+            })
         })
-        .ok_or_else(|| Refusal::FaceSize {
+    };
+    let (long_axis, long_mid, short_axis, short_mid, edge) =
+        broad.or_else(edge).ok_or_else(|| Refusal::FaceSize {
             long_m: len1 + border_erosion_m(frame.intrinsics, &c, &e1, &e2),
             short_m: len2 + border_erosion_m(frame.intrinsics, &c, &e2, &e1),
         })?;
@@ -712,6 +785,7 @@ fn try_can(
     // Off-centre cup positions: the lip stays on the measured face (the
     // eroded inlier spans) and on the model face, with a margin.
     let face_area = match cfg.gripper {
+        _ if edge => None,
         Gripper::Suction { cup_radius_m, .. } => {
             let reach = cup_radius_m + CUP_EDGE_MARGIN_M;
             let span = |axis: &Vector3<f64>, mid: f64, half: f64| {
@@ -741,9 +815,10 @@ fn try_can(
     Ok(Hypothesis {
         class: ObjectClass::Can,
         camera_T_grasp: frame_from_axes(&p, x, y, z),
-        half_width_m: h[0],
-        finger_depth_m: h[2],
+        half_width_m: if edge { h[2] } else { h[0] },
+        finger_depth_m: if edge { EDGE_FINGER_DEPTH_M } else { h[2] },
         face: face_area,
+        edge,
     })
 }
 
@@ -886,6 +961,8 @@ fn search(
     let mut outcomes = vec![RegionOutcome::NotExamined; seg.segments.len()];
     // Can faces refused at their centre for a wall or a neighbour.
     let mut deferred = Vec::new();
+    // Valid grasps of cans standing on a narrow side.
+    let mut edge_valid = Vec::new();
     for &(top, i) in order.iter().take(cfg.max_candidates) {
         let s = &seg.segments[i];
         // Regions far larger than any object (floor, walls) cannot pass the size checks.
@@ -923,10 +1000,16 @@ fn search(
                 continue;
             }
         };
+        // A can on a narrow side goes to the parallel gripper (it exists, or
+        // `try_can` would not have made the hypothesis).
+        let gripper = match cfg.edge_gripper() {
+            Some(g) if h.edge => g,
+            _ => cfg.gripper,
+        };
         let check_at = |pose: &Isometry3<f64>| {
             check_approach(
                 pose,
-                &cfg.gripper,
+                &gripper,
                 h.half_width_m,
                 h.finger_depth_m,
                 &frame.up_camera,
@@ -958,12 +1041,21 @@ fn search(
             valid: check.is_ok(),
             reason: check.err(),
             score: top - lowest,
-            opening_width_m: matches!(cfg.gripper, Gripper::Parallel { .. })
+            tool: gripper.tool(),
+            opening_width_m: matches!(gripper, Gripper::Parallel { .. })
                 .then_some(2.0 * h.half_width_m + 0.01),
             pixel: [u, v],
         };
         outcomes[i] = RegionOutcome::Grasp(grasp);
-        if grasp.valid {
+        if h.edge {
+            // Only where no other grasp is valid (a tool change, or an
+            // object the primary tool cannot take).
+            if grasp.valid {
+                edge_valid.push(grasp);
+            } else if invalid.len() < max_grasps {
+                invalid.push(grasp);
+            }
+        } else if grasp.valid {
             valid.push(grasp);
             if valid.len() >= max_grasps {
                 break;
@@ -1006,6 +1098,7 @@ fn search(
                 valid: true,
                 reason: None,
                 score: top - lowest,
+                tool: Tool::Suction,
                 opening_width_m: None,
                 pixel: [u, v],
             };
@@ -1015,6 +1108,9 @@ fn search(
                 break;
             }
         }
+    }
+    if valid.is_empty() {
+        valid.extend(edge_valid.into_iter().take(max_grasps));
     }
     if let Some(t) = trace {
         let mut rank = vec![0; seg.segments.len()];
@@ -1048,6 +1144,8 @@ pub struct GraspJson {
     pub approach_camera: [f64; 3],
     /// Score, higher is better.
     pub score: f64,
+    /// The tool that executes it: `suction` or `parallel`.
+    pub tool: Tool,
     /// Parallel-gripper opening, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub opening_width_m: Option<f64>,
@@ -1071,6 +1169,7 @@ impl GraspJson {
             base_T_grasp: base_T_camera.map(|b| PoseJson::from_isometry(&(b * g.camera_T_grasp))),
             approach_camera: [z.x, z.y, z.z],
             score: g.score,
+            tool: g.tool,
             opening_width_m: g.opening_width_m,
             yaw_rad: None,
             // In memory pixels are measured from the image edges.
@@ -1451,5 +1550,122 @@ mod tests {
         let g = estimate(&frame, &cfg, None, 3);
         assert!(!g.is_empty());
         assert!(g.iter().all(|g| g.class == ObjectClass::Can));
+    }
+
+    /// A can standing on a narrow side at (x, y) under `yaw_rad`: on its
+    /// 120 × 32 mm side (object x up) or its 80 × 32 mm end (object y up).
+    fn can_on_edge(x: f64, y: f64, yaw_rad: f64, on_end: bool) -> SceneObject {
+        let h = CAN_HALF_EXTENTS_M;
+        let (stand, height) = if on_end {
+            (
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 90f64.to_radians()),
+                h[1],
+            )
+        } else {
+            (
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -90f64.to_radians()),
+                h[0],
+            )
+        };
+        SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(x, y, height),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_rad) * stand,
+            ),
+        }
+    }
+
+    /// The suction cup does not fit on the top face of a can standing on a
+    /// narrow side; with a parallel gripper as the second tool the can is
+    /// grasped from above at the top face's centre, the fingers closing
+    /// across the broad faces (checked against the pose built from the
+    /// ground truth here, not against the validation's references).
+    #[test]
+    fn a_can_on_a_narrow_side_is_grasped_by_the_second_tool_across_its_broad_faces() {
+        for on_end in [false, true] {
+            let objects = vec![can_on_edge(0.05, -0.03, 0.6, on_end)];
+            let (view, sensor, walls, cfg) = frame_for(&objects, Gripper::SUCTION);
+            let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+            assert!(
+                estimate(&frame, &cfg, None, 1).iter().all(|g| !g.valid),
+                "on end {on_end}: a suction cup on a 32 mm face"
+            );
+            let two = EstimatorConfig {
+                second_tool: Some(Gripper::PARALLEL),
+                ..cfg
+            };
+            let g = estimate(&frame, &two, Some(ObjectClass::Can), 1)[0];
+            assert!(g.valid, "on end {on_end}: {:?}", g.reason);
+            assert_eq!(g.tool, Tool::Parallel);
+            assert_eq!(g.class, ObjectClass::Can);
+            let opening = g.opening_width_m.unwrap();
+            assert!((opening - (2.0 * CAN_HALF_EXTENTS_M[2] + 0.01)).abs() < 1e-9);
+            let world_T_camera = view.world_T_camera;
+            let world_T_grasp = world_T_camera * g.camera_T_grasp;
+            let world_T_object = objects[0].world_T_object;
+            let top = if on_end {
+                2.0 * CAN_HALF_EXTENTS_M[1]
+            } else {
+                2.0 * CAN_HALF_EXTENTS_M[0]
+            };
+            let expected = Vector3::new(0.05, -0.03, top);
+            let dp = (world_T_grasp.translation.vector - expected).norm();
+            assert!(dp < 0.002, "on end {on_end}: position off by {dp} m");
+            let approach = world_T_grasp.rotation * Vector3::z();
+            assert!(
+                approach.angle(&-Vector3::z()) < 1f64.to_radians(),
+                "on end {on_end}: approach {approach:?}"
+            );
+            let closing = world_T_grasp.rotation * Vector3::x();
+            let broad_normal = world_T_object.rotation * Vector3::z();
+            assert!(
+                closing.dot(&broad_normal).abs() > 1f64.to_radians().cos(),
+                "on end {on_end}: closing {closing:?}, broad-face normal {broad_normal:?}"
+            );
+        }
+    }
+
+    /// A neighbour standing 10 mm from a broad face leaves no room for a
+    /// finger: neither can is grasped by the parallel gripper.
+    #[test]
+    fn a_can_on_edge_with_a_neighbour_beside_its_broad_face_is_refused_for_clutter() {
+        // Yaw 0: the broad faces face world ±x; the second can 32 + 10 mm away.
+        let objects = vec![
+            can_on_edge(0.0, 0.0, 0.0, false),
+            can_on_edge(2.0 * CAN_HALF_EXTENTS_M[2] + 0.010, 0.0, 0.0, false),
+        ];
+        let (view, sensor, walls, mut cfg) = frame_for(&objects, Gripper::SUCTION);
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let grasps = estimate(&frame, &cfg, None, 3);
+        assert!(!grasps.is_empty(), "both top faces are narrow can faces");
+        for g in &grasps {
+            assert!(!g.valid);
+            assert_eq!(g.tool, Tool::Parallel);
+            assert_eq!(g.reason, Some(InvalidReason::Clutter));
+        }
+    }
+
+    /// The second tool only where the first finds nothing: a can lying flat
+    /// is taken by suction even though a can on edge stands higher.
+    #[test]
+    fn the_second_tool_is_used_only_where_the_cup_finds_no_valid_grasp() {
+        let mut objects = lone_objects();
+        objects.push(can_on_edge(-0.05, -0.12, 0.3, true));
+        let (view, sensor, walls, mut cfg) = frame_for(&objects, Gripper::SUCTION);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let one = estimate(&frame, &cfg, Some(ObjectClass::Can), 3);
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let two = estimate(&frame, &cfg, Some(ObjectClass::Can), 3);
+        assert!(!one.is_empty() && one.iter().all(|g| g.valid && g.tool == Tool::Suction));
+        assert_eq!(one, two);
+        // Without the flat can, the one on edge is taken.
+        objects.remove(1);
+        let (view, sensor, walls, _) = frame_for(&objects, Gripper::SUCTION);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let g = estimate(&frame, &cfg, Some(ObjectClass::Can), 3);
+        assert!(g.len() == 1 && g[0].valid && g[0].tool == Tool::Parallel);
     }
 }

@@ -415,6 +415,7 @@ pub fn parcel_grasps(
             valid: reason.is_none(),
             reason,
             score: top + 0.001 * score,
+            tool: super::Tool::Suction,
             opening_width_m: None,
             pixel,
         });
