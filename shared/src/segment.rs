@@ -93,6 +93,14 @@ fn derivative(c: &Poly) -> Poly {
 
 /// Roots in (0, `hi`) of `a·s² + b·s + c`, ascending; the rest of the
 /// array is padding past the count.
+///
+/// When the discriminant is not a normal f32 (`b²` or `4ac` overflowed,
+/// which made both roots vanish, or fell below the normal range and lost
+/// its digits; or a double root), it is computed again with the
+/// coefficients scaled by the power of two that brings the largest to
+/// [1, 2) (within 2^±126). The scaling is exact, so a quadratic whose
+/// discriminant is normal, or a double root without an overflow or
+/// underflow, gives the same roots to the bit.
 fn quadratic_roots_below(a: f32, b: f32, c: f32, hi: f32) -> ([f32; 2], usize) {
     let mut roots = [0.0f32; 2];
     let mut n = 0;
@@ -107,7 +115,13 @@ fn quadratic_roots_below(a: f32, b: f32, c: f32, hi: f32) -> ([f32; 2], usize) {
             push(-c / b);
         }
     } else {
-        let disc = b * b - 4.0 * a * c;
+        let (mut a, mut b, mut c) = (a, b, c);
+        let mut disc = b * b - 4.0 * a * c;
+        if !disc.is_normal() {
+            let scale = power_of_two_below(a.abs().max(b.abs()).max(c.abs()));
+            (a, b, c) = (a / scale, b / scale, c / scale);
+            disc = b * b - 4.0 * a * c;
+        }
         if disc >= 0.0 {
             // The numerically stable pair of roots.
             let r = libm::sqrtf(disc);
@@ -122,6 +136,17 @@ fn quadratic_roots_below(a: f32, b: f32, c: f32, hi: f32) -> ([f32; 2], usize) {
         roots.swap(0, 1);
     }
     (roots, n)
+}
+
+/// The power of two at or below `m`, within 2⁻¹²⁶..=2¹²⁶ (1 for zero, a
+/// non-finite or a subnormal `m`, whose quadratic needs no scaling or
+/// cannot be helped by it).
+fn power_of_two_below(m: f32) -> f32 {
+    let exponent = (m.to_bits() >> 23) & 0xff;
+    if exponent == 0 || exponent == 0xff {
+        return 1.0;
+    }
+    f32::from_bits(exponent.clamp(1, 253) << 23)
 }
 
 /// Roots in (0, `hi`] of `f`, which is monotone between consecutive
@@ -439,6 +464,31 @@ pub fn segment_acceleration_bound(
 mod tests {
     extern crate std;
     use super::*;
+
+    /// Roots placed by construction, `a·(s − r1)(s − r2)`, for leading
+    /// coefficients from 10⁻³⁰ to 10³⁰: before the scaling, `b²` overflowed
+    /// from |a| ≈ 10¹⁹ and both roots vanished.
+    #[test]
+    fn quadratic_roots_are_found_whatever_the_scale_of_the_coefficients() {
+        for exp in -30..=30 {
+            for sign in [1.0f32, -1.0] {
+                let a = sign * 10f32.powi(exp);
+                let (r1, r2) = (0.125f32, 0.375f32);
+                let (roots, n) = quadratic_roots_below(a, -a * (r1 + r2), a * r1 * r2, 0.5);
+                assert_eq!(n, 2, "a = {a}: {roots:?}");
+                assert!((roots[0] - r1).abs() < 1e-6 && (roots[1] - r2).abs() < 1e-6);
+                // A linear one (a = 0) and a double root.
+                let (roots, n) = quadratic_roots_below(0.0, a, -a * r2, 0.5);
+                assert!(n == 1 && (roots[0] - r2).abs() < 1e-6, "b = {a}: {roots:?}");
+                let (roots, n) = quadratic_roots_below(a, -2.0 * a * r1, a * r1 * r1, 0.5);
+                assert!(n >= 1 && (roots[0] - r1).abs() < 1e-3, "a = {a}: {roots:?}");
+            }
+        }
+        // Nothing to find in a zero or non-finite quadratic.
+        assert_eq!(quadratic_roots_below(0.0, 0.0, 0.0, 0.5).1, 0);
+        assert_eq!(quadratic_roots_below(f32::NAN, 1.0, -0.25, 0.5).1, 0);
+        assert_eq!(quadratic_roots_below(f32::INFINITY, 1.0, -0.25, 0.5).1, 0);
+    }
 
     #[test]
     fn an_overflow_inside_the_segment_shows_in_the_extremes() {
