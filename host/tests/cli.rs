@@ -513,6 +513,10 @@ fn validate_grasps_reports_its_tools() {
                 n <= r[class]["classified_correctly"].as_u64().unwrap(),
                 "{r}"
             );
+            // The cup alone makes no parallel grasp; the second tool no bottle one.
+            if !second || class == "bottle" {
+                assert_eq!(n, 0, "{r}");
+            }
         }
     }
 }

@@ -22,14 +22,12 @@
 //! piles of `validate-grasps --mixes even`; `--two-tools` adds the parallel
 //! gripper of `validate-grasps --gripper suction-parallel`.
 
-use ballista_vision::grasp::collision::BinWalls;
 use ballista_vision::grasp::{
-    estimate, explain, EstimatorConfig, Explanation, Frame, Gripper, RegionOutcome,
+    estimate, explain, EstimatorConfig, Explanation, Gripper, RegionOutcome,
 };
 use ballista_vision::scene::objects::ObjectClass;
-use ballista_vision::scene::{bop, generate_scene, Annotation, SceneConfig, Sensor, View};
-use ballista_vision::validate::{exposed, preset_max_objects, tilt_deg, Mixes};
-use nalgebra::Vector3;
+use ballista_vision::scene::{Annotation, Sensor, View};
+use ballista_vision::validate::{exposed, preset_max_objects, tilt_deg, Mixes, ProtocolPile};
 use std::collections::BTreeMap;
 
 fn describe(o: &RegionOutcome) -> String {
@@ -137,20 +135,9 @@ fn main() {
         if only.as_ref().is_some_and(|o| !o.contains(&i)) {
             continue;
         }
-        let preset = mixes.preset(preset_max_objects(i, scenes));
-        let config = SceneConfig::bin_overhead(preset, sensor);
-        let scene = generate_scene(&config, seed, i as u64);
-        let view = &scene.views[0];
-        let info = bop::camera_info(&sensor, &view.world_T_camera, scene.bin.as_ref());
-        let walls = info.bin.as_ref().and_then(|b| BinWalls::new(b).ok());
-        let up = view.world_T_camera.inverse().rotation * Vector3::z();
-        let frame = Frame {
-            depth: &view.depth,
-            intrinsics: &sensor.intrinsics,
-            walls: walls.as_ref(),
-            up_camera: up,
-            detections: None,
-        };
+        let pile = ProtocolPile::generate(i, scenes, seed, &sensor, mixes);
+        let (scene, view, up) = (&pile.scene, pile.view(), pile.up_camera);
+        let frame = pile.frame(&sensor);
         examined += 1;
         if !estimate(&frame, &cfg, None, 1)
             .first()

@@ -162,8 +162,8 @@ pub enum VisionCommand {
         /// objects in every pile).
         #[arg(long, default_value = "random")]
         mixes: validate::Mixes,
-        /// Tools: suction (the seed's protocol), or suction-parallel (a
-        /// parallel gripper beside the cup for cans standing on a narrow side).
+        /// Tools: suction (the seed's protocol), parallel, or suction-parallel
+        /// (a parallel gripper beside the cup for cans standing on a narrow side).
         #[arg(long, value_enum, default_value = "suction")]
         gripper: GripperArg,
         /// Print JSON instead of the table.

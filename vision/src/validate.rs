@@ -19,7 +19,9 @@
 use crate::grasp::collision::BinWalls;
 use crate::grasp::{estimate, EstimatorConfig, Frame, Gripper, Tool};
 use crate::scene::objects::{ObjectClass, Shape};
-use crate::scene::{bop, generate_scene, Annotation, Preset, SceneConfig, Sensor};
+use crate::scene::{
+    bop, generate_scene, Annotation, GeneratedScene, Preset, SceneConfig, Sensor, View,
+};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -172,9 +174,10 @@ pub struct ClassReport {
     pub valid_where_exposed: usize,
     /// `valid_where_exposed / runs_with_exposed_object`, %.
     pub valid_grasps_where_exposed_pct: f64,
-    /// Correctly classified grasps the parallel gripper executes (cans on
-    /// a narrow side, with a second tool), measured against
-    /// [`can_edge_references`] as well.
+    /// Correctly classified grasps a parallel gripper executes (every one
+    /// when it is the gripper; with it as the second tool, those of cans on
+    /// a narrow side), measured against [`can_edge_references`] as well.
+    #[serde(default)]
     pub parallel_grasps: usize,
 }
 
@@ -208,10 +211,17 @@ pub struct ValidationReport {
     pub seed: u64,
     /// How the piles mix the classes.
     pub mixes: Mixes,
-    /// The estimator's gripper.
+    /// The estimator's gripper (reports written before it was named: the
+    /// suction cup, the only one they used).
+    #[serde(default = "suction_cup")]
     pub gripper: Gripper,
     /// Its second tool, if any ([`EstimatorConfig::second_tool`]).
+    #[serde(default)]
     pub second_tool: Option<Gripper>,
+}
+
+fn suction_cup() -> Gripper {
+    Gripper::SUCTION
 }
 
 /// The ground-truth object whose origin is nearest to a grasp's position
@@ -343,7 +353,52 @@ pub fn reference_errors(
                 .chain(edge)
                 .map(|r| errors(&g.camera_T_grasp, r))
                 .min_by(|a, b| a.1.total_cmp(&b.1))
-                .expect("four references")
+                .expect("at least four references")
+        }
+    }
+}
+
+/// Pile `index` of the protocol's `scenes` piles of `mixes`, with what the
+/// estimator needs to look at it.
+pub struct ProtocolPile {
+    /// The generated pile (one overhead view).
+    pub scene: GeneratedScene,
+    /// The bin walls in the camera frame.
+    pub walls: Option<BinWalls>,
+    /// World up in the camera frame.
+    pub up_camera: Vector3<f64>,
+}
+
+impl ProtocolPile {
+    /// Generates pile `index` of `scenes` (seeded: the same pile every time).
+    pub fn generate(index: usize, scenes: usize, seed: u64, sensor: &Sensor, mixes: Mixes) -> Self {
+        let preset = mixes.preset(preset_max_objects(index, scenes));
+        let config = SceneConfig::bin_overhead(preset, *sensor);
+        let scene = generate_scene(&config, seed, index as u64);
+        let view = &scene.views[0];
+        let info = bop::camera_info(sensor, &view.world_T_camera, scene.bin.as_ref());
+        let walls = info.bin.as_ref().and_then(|b| BinWalls::new(b).ok());
+        let up_camera = view.world_T_camera.inverse().rotation * Vector3::z();
+        Self {
+            scene,
+            walls,
+            up_camera,
+        }
+    }
+
+    /// The overhead view.
+    pub fn view(&self) -> &View {
+        &self.scene.views[0]
+    }
+
+    /// The estimator's input, for the `sensor` the pile was generated with.
+    pub fn frame<'a>(&'a self, sensor: &'a Sensor) -> Frame<'a> {
+        Frame {
+            depth: &self.view().depth,
+            intrinsics: &sensor.intrinsics,
+            walls: self.walls.as_ref(),
+            up_camera: self.up_camera,
+            detections: None,
         }
     }
 }
@@ -369,20 +424,9 @@ pub fn run(
     let mut parallel = [0usize; 2];
     let (mut any_scenes, mut any_valid, mut any_correct) = (0usize, 0usize, 0usize);
     for i in 0..scenes {
-        let preset = mixes.preset(preset_max_objects(i, scenes));
-        let config = SceneConfig::bin_overhead(preset, *sensor);
-        let scene = generate_scene(&config, seed, i as u64);
-        let view = &scene.views[0];
-        let info = bop::camera_info(sensor, &view.world_T_camera, scene.bin.as_ref());
-        let walls = info.bin.as_ref().and_then(|b| BinWalls::new(b).ok());
-        let up_camera = view.world_T_camera.inverse().rotation * Vector3::z();
-        let frame = Frame {
-            depth: &view.depth,
-            intrinsics: &sensor.intrinsics,
-            walls: walls.as_ref(),
-            up_camera,
-            detections: None,
-        };
+        let pile = ProtocolPile::generate(i, scenes, seed, sensor, mixes);
+        let (scene, view, up_camera) = (&pile.scene, pile.view(), pile.up_camera);
+        let frame = pile.frame(sensor);
         let nearest_to =
             |g: &crate::grasp::Grasp| nearest_annotation(&view.annotations, &g.camera_T_grasp);
         if !scene.objects.is_empty() {
@@ -663,6 +707,39 @@ mod tests {
             let (dp, da) = reference_errors(&g, &camera_T_object, &shape);
             assert!(dp < 1e-9 && da < 1e-6, "{tool:?}: {dp} mm, {da}°");
         }
+    }
+
+    /// Scene 354 of seed 1's validation piles (mix20) holds one can,
+    /// standing on its 120 × 32 mm side: the cup finds no grasp of it, the
+    /// parallel second tool one that the protocol measures within the
+    /// issue's can targets against the narrow faces' references.
+    #[test]
+    fn a_generated_can_on_edge_is_grasped_by_the_second_tool_near_its_reference() {
+        let sensor = Sensor::zivid().with_width(960);
+        let pile = ProtocolPile::generate(354, 1000, 1, &sensor, Mixes::RandomShare);
+        let (scene, view, up_camera) = (&pile.scene, pile.view(), pile.up_camera);
+        let frame = pile.frame(&sensor);
+        let cans: Vec<_> = view
+            .annotations
+            .iter()
+            .filter(|a| a.class == ObjectClass::Can)
+            .collect();
+        assert_eq!(cans.len(), 1);
+        assert!(tilt_deg(cans[0], &up_camera) > 85.0 && !exposed(cans[0], &up_camera));
+        let mut cfg = EstimatorConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..EstimatorConfig::default()
+        };
+        let one = estimate(&frame, &cfg, Some(ObjectClass::Can), 1);
+        assert!(one.iter().all(|g| !g.valid), "{one:?}");
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let g = estimate(&frame, &cfg, Some(ObjectClass::Can), 1)[0];
+        assert!(g.valid && g.tool == Tool::Parallel, "{g:?}");
+        let nearest = nearest_annotation(&view.annotations, &g.camera_T_grasp).unwrap();
+        assert_eq!(nearest.class, ObjectClass::Can);
+        let shape = &scene.objects[nearest.object_index].shape;
+        let (dp, da) = reference_errors(&g, &nearest.camera_T_object, shape);
+        assert!(dp < 2.0 && da < 1.5, "{dp} mm, {da}°");
     }
 
     /// A small run of the protocol (3 scenes per preset) at Zivid-class noise:

@@ -12,7 +12,9 @@
 //! Grasp frame: z is the approach direction (pointing into the object), the
 //! position is on the object's surface. For bottles y runs along the long
 //! axis towards the neck and x is the parallel gripper's closing direction;
-//! for cans y runs along the can's long side.
+//! for cans y runs along the long side of the face grasped (for a can
+//! standing on a narrow side, grasped by a parallel second tool, x closes
+//! across the broad faces).
 
 pub mod collision;
 pub mod detections;
@@ -115,8 +117,8 @@ pub struct EstimatorConfig {
     /// beside its Schmalz cup). It is used only where `gripper` finds no
     /// valid grasp, for a can standing on a narrow side: its top face is too
     /// narrow for a cup, and the fingers close across the broad faces from
-    /// above ([`Tool::Parallel`] grasps). A primary parallel `gripper` makes
-    /// those grasps itself; a suction second tool is ignored.
+    /// above ([`Tool::Parallel`] grasps). Ignored unless `gripper` is a
+    /// suction cup and this a parallel gripper.
     #[serde(default)]
     pub second_tool: Option<Gripper>,
     /// Expected depth noise σ at 1 m of the sensor, metres (scales with z²).
@@ -131,12 +133,12 @@ pub struct EstimatorConfig {
 
 impl EstimatorConfig {
     /// The parallel gripper that grasps a can standing on a narrow side:
-    /// `gripper` when it is one, else a parallel `second_tool`.
+    /// `second_tool`, when it is a parallel gripper beside a suction cup.
     pub fn edge_gripper(&self) -> Option<Gripper> {
-        [Some(self.gripper), self.second_tool]
-            .into_iter()
-            .flatten()
-            .find(|g| g.tool() == Tool::Parallel)
+        match (self.gripper.tool(), self.second_tool) {
+            (Tool::Suction, Some(g)) if g.tool() == Tool::Parallel => Some(g),
+            _ => None,
+        }
     }
 }
 
@@ -210,6 +212,9 @@ struct Hypothesis {
 /// How far a parallel gripper's fingers reach below the top face of a can
 /// standing on a narrow side, metres (its pads close on the broad faces).
 pub const EDGE_FINGER_DEPTH_M: f64 = 0.025;
+/// Drop beside a long side of a can's narrow top face, metres: what the
+/// probes beyond it must find below the face plane.
+const EDGE_DROP_M: f64 = 0.010;
 
 /// The part of a can face a suction cup may be placed on, around the face
 /// centre: offsets along the long and short axes that keep the cup's lip on
@@ -492,11 +497,22 @@ pub fn border_erosion_m(
     2.0 * side_px * normal.x.abs().max(normal.y.abs()) / across
 }
 
+/// What [`COVER_PROBES`] probes just beyond one side of a face found.
+#[derive(Debug, Clone, Copy, Default)]
+struct SideProbes {
+    /// Something at least [`COVER_HEIGHT_M`] above the face plane.
+    above: usize,
+    /// A surface not below it (a neighbour level with the face).
+    level: usize,
+    /// A surface at least [`EDGE_DROP_M`] below it.
+    below: usize,
+    /// Any depth at all.
+    measured: usize,
+}
+
 impl FaceSpans<'_, '_> {
-    /// Probes just beyond the side of the face at `along` on axis `e` (the
-    /// other axis `f` spans `f0..f1`): how many find something at least
-    /// [`COVER_HEIGHT_M`] above the plane, and how many find a surface not
-    /// below it (a neighbour level with the face).
+    /// Probes just beyond the side of the face at `along` on axis `e`, the
+    /// other axis `f` spanning `f0..f1`.
     fn beyond_side(
         &self,
         e: &Vector3<f64>,
@@ -504,9 +520,9 @@ impl FaceSpans<'_, '_> {
         f: &Vector3<f64>,
         f0: f64,
         f1: f64,
-    ) -> (usize, usize) {
+    ) -> SideProbes {
         let k = self.frame.intrinsics;
-        let (mut above, mut level) = (0, 0);
+        let mut side = SideProbes::default();
         for i in 0..COVER_PROBES {
             let t = f0 + (f1 - f0) * (i as f64 + 0.5) / COVER_PROBES as f64;
             let q = self.centre + e * along + f * t;
@@ -518,13 +534,47 @@ impl FaceSpans<'_, '_> {
                 continue;
             }
             let height = (k.deproject_pixel(c, r, d) - self.centre).dot(&self.normal);
+            side.measured += 1;
             if height >= COVER_HEIGHT_M {
-                above += 1;
+                side.above += 1;
             } else if height > -COVER_HEIGHT_M {
-                level += 1;
+                side.level += 1;
+            } else if height <= -EDGE_DROP_M {
+                side.below += 1;
             }
         }
-        (above, level)
+        side
+    }
+
+    /// Whether the surface drops beyond both sides along `span`'s axis.
+    /// On each side none of [`COVER_PROBES`] probes where the fingers go
+    /// (`f_mid ± f_half` on the other axis) may find a surface above the
+    /// face or level with it; of those probes and as many along the whole
+    /// side, at least one must find it [`EDGE_DROP_M`] below, or none any
+    /// depth; and on at least one side one must find the drop. A strip of a
+    /// wider face continues level, a covered one has its cover above; a
+    /// side without any depth is the can's own broad face seen at grazing
+    /// incidence below the edge nearer the camera, which the sensor cannot
+    /// measure.
+    fn drops_beside(
+        &self,
+        span: (Vector3<f64>, f64, f64, Vector3<f64>, f64, f64),
+        f_mid: f64,
+        f_half: f64,
+    ) -> bool {
+        let (e, lo, hi, f, f0, f1) = span;
+        let gap = border_erosion_m(self.frame.intrinsics, &self.centre, &e, &f) + 0.004;
+        let mut drops = 0;
+        for along in [hi + gap, lo - gap] {
+            let fingers = self.beyond_side(&e, along, &f, f_mid - f_half, f_mid + f_half);
+            let side = self.beyond_side(&e, along, &f, f0, f1);
+            let (below, measured) = (fingers.below + side.below, fingers.measured + side.measured);
+            if fingers.above > 0 || fingers.level > 0 || (below == 0 && measured > 0) {
+                return false;
+            }
+            drops += usize::from(below > 0);
+        }
+        drops > 0
     }
 
     /// Centre of the face along axis `e` when the inlier span `lo..hi`,
@@ -563,8 +613,8 @@ impl FaceSpans<'_, '_> {
         let gap = erosion_m + 0.004;
         let hi_side = self.beyond_side(&e, hi + gap, &f, f0, f1);
         let lo_side = self.beyond_side(&e, lo - gap, &f, f0, f1);
-        let covered = |s: (usize, usize)| 2 * s.0 > COVER_PROBES;
-        let free = |s: (usize, usize)| s.0 == 0 && s.1 == 0;
+        let covered = |s: SideProbes| 2 * s.above > COVER_PROBES;
+        let free = |s: SideProbes| s.above == 0 && s.level == 0;
         let half_erosion = erosion_m / 2.0;
         if covered(hi_side) && free(lo_side) {
             Some(lo - half_erosion + full / 2.0)
@@ -752,16 +802,20 @@ fn try_can(
         let sm = face.axis_centre(s, 2.0 * h[0])?;
         Some((l.0, lm, s.0, sm, false))
     });
-    // Not a broad face: with a parallel gripper, the narrow face on top of
-    // a can standing on its side (120 × 32 mm) or end (80 × 32 mm), seen
-    // whole; the fingers' clearance check then finds the drops beside it.
+    // Not a broad face: with a parallel second tool, the narrow face on
+    // top of a can standing on its side (120 × 32 mm) or end (80 × 32 mm),
+    // seen whole, the surface dropping beside both long sides; the fingers'
+    // clearance check then decides whether they fit there.
     let edge = || {
-        cfg.edge_gripper()?;
+        let Gripper::Parallel { finger_width_m, .. } = cfg.edge_gripper()? else {
+            return None;
+        };
         [2.0 * h[1], 2.0 * h[0]].into_iter().find_map(|long| {
             assignments.into_iter().find_map(|(l, s)| {
                 let lm = face.full_centre(l, long)?;
                 let sm = face.full_centre(s, 2.0 * h[2])?;
-                Some((l.0, lm, s.0, sm, true))
+                face.drops_beside(s, lm, finger_width_m / 2.0)
+                    .then_some((l.0, lm, s.0, sm, true))
             })
         })
     };
@@ -843,7 +897,9 @@ pub enum RegionOutcome {
     NotExamined,
     /// No hypothesis of a wanted class.
     Refused(Refusal),
-    /// A hypothesis, with the approach check's verdict in `valid`/`reason`.
+    /// A hypothesis, with the approach check's verdict in `valid`/`reason`
+    /// (a second tool's, for a can on a narrow side, is returned only when
+    /// no other grasp is valid, but recorded here either way).
     Grasp(Grasp),
 }
 
@@ -1588,10 +1644,20 @@ mod tests {
             let objects = vec![can_on_edge(0.05, -0.03, 0.6, on_end)];
             let (view, sensor, walls, cfg) = frame_for(&objects, Gripper::SUCTION);
             let frame = frame_of(&view, &sensor, walls.as_ref(), None);
-            assert!(
-                estimate(&frame, &cfg, None, 1).iter().all(|g| !g.valid),
-                "on end {on_end}: a suction cup on a 32 mm face"
-            );
+            // The cup alone: the face is refused for its size, and a
+            // parallel primary gripper makes no narrow-face grasps either.
+            for gripper in [Gripper::SUCTION, Gripper::PARALLEL] {
+                let cfg = EstimatorConfig { gripper, ..cfg };
+                assert!(estimate(&frame, &cfg, None, 1).is_empty());
+                let ex = explain(&frame, &cfg, Some(ObjectClass::Can), 1);
+                assert!(ex.grasps.is_empty(), "on end {on_end}: {:?}", ex.grasps);
+                let long = if on_end { 0.080 } else { 0.120 };
+                let narrow = ex.outcomes.iter().any(|o| {
+                    matches!(o, RegionOutcome::Refused(Refusal::FaceSize { long_m, short_m })
+                        if (long_m - long).abs() < 0.004 && (short_m - 0.032).abs() < 0.004)
+                });
+                assert!(narrow, "on end {on_end}: {:?}", ex.outcomes);
+            }
             let two = EstimatorConfig {
                 second_tool: Some(Gripper::PARALLEL),
                 ..cfg
@@ -1667,5 +1733,41 @@ mod tests {
         let frame = frame_of(&view, &sensor, walls.as_ref(), None);
         let g = estimate(&frame, &cfg, Some(ObjectClass::Can), 3);
         assert!(g.len() == 1 && g[0].valid && g[0].tool == Tool::Parallel);
+    }
+
+    /// A 30 × 120 mm strip of a can's broad face left uncovered by a can
+    /// lying on it has the size of a narrow face, but the surface beyond
+    /// its covered side rises instead of dropping: no narrow-face grasp.
+    #[test]
+    fn a_strip_of_a_covered_broad_face_is_not_taken_for_a_narrow_face() {
+        let h = CAN_HALF_EXTENTS_M;
+        let flat = |x: f64, z: f64| SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(x, 0.02, z),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.0),
+            ),
+        };
+        // The upper can covers the lower one's x from -10 mm on.
+        let objects = vec![flat(0.0, h[2]), flat(0.030, 3.0 * h[2])];
+        let (view, sensor, walls, mut cfg) = frame_for(&objects, Gripper::SUCTION);
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let ex = explain(&frame, &cfg, Some(ObjectClass::Can), 3);
+        // The upper can is taken by the cup; the strip is refused for its size.
+        assert!(ex.grasps.iter().all(|g| g.valid && g.tool == Tool::Suction));
+        assert!(!ex.grasps.is_empty());
+        for o in &ex.outcomes {
+            assert!(
+                !matches!(o, RegionOutcome::Grasp(g) if g.tool == Tool::Parallel),
+                "{o:?}"
+            );
+        }
+        let strip = ex.outcomes.iter().any(|o| {
+            matches!(o, RegionOutcome::Refused(Refusal::FaceSize { long_m, short_m })
+                if (long_m - 0.120).abs() < 0.008 && (short_m - 0.030).abs() < 0.008)
+        });
+        assert!(strip, "{:?}", ex.outcomes);
     }
 }
