@@ -98,9 +98,10 @@ fn derivative(c: &Poly) -> Poly {
 /// which made both roots vanish, or fell below the normal range and lost
 /// its digits; or a double root), it is computed again with the
 /// coefficients scaled by the power of two that brings the largest to
-/// [1, 2) (within 2^±126). The scaling is exact, so a quadratic whose
-/// discriminant is normal, or a double root without an overflow or
-/// underflow, gives the same roots to the bit.
+/// [1, 2) (within 2^±126). A quadratic whose discriminant is normal takes
+/// the path it always took, and gives the same roots to the bit; otherwise
+/// the scaling is exact unless a scaled coefficient falls below f32's
+/// normal range, where only roots below about 2⁻⁶³ can come out otherwise.
 fn quadratic_roots_below(a: f32, b: f32, c: f32, hi: f32) -> ([f32; 2], usize) {
     let mut roots = [0.0f32; 2];
     let mut n = 0;
@@ -138,9 +139,9 @@ fn quadratic_roots_below(a: f32, b: f32, c: f32, hi: f32) -> ([f32; 2], usize) {
     (roots, n)
 }
 
-/// The power of two at or below `m`, within 2⁻¹²⁶..=2¹²⁶ (1 for zero, a
-/// non-finite or a subnormal `m`, whose quadratic needs no scaling or
-/// cannot be helped by it).
+/// The power of two at or below `m`, within 2⁻¹²⁶..=2¹²⁶; 1 for zero, a
+/// non-finite `m` (its quadratic has no finite roots to find) or a
+/// subnormal one (left as it was).
 fn power_of_two_below(m: f32) -> f32 {
     let exponent = (m.to_bits() >> 23) & 0xff;
     if exponent == 0 || exponent == 0xff {

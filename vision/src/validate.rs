@@ -174,9 +174,9 @@ pub struct ClassReport {
     pub valid_where_exposed: usize,
     /// `valid_where_exposed / runs_with_exposed_object`, %.
     pub valid_grasps_where_exposed_pct: f64,
-    /// Correctly classified grasps a parallel gripper executes (every one
-    /// when it is the gripper; with it as the second tool, those of cans on
-    /// a narrow side), measured against [`can_edge_references`] as well.
+    /// Correctly classified grasps a parallel gripper executes: every one
+    /// when it is the gripper; as the second tool, those of cans on a
+    /// narrow side, measured against [`can_edge_references`] as well.
     #[serde(default)]
     pub parallel_grasps: usize,
 }
@@ -329,13 +329,16 @@ pub fn can_edge_references(
 /// Error of a grasp against the nearest (in rotation) reference grasp of
 /// the object it was matched to: (position mm, rotation degrees). A bottle
 /// has one reference ([`bottle_reference`]); a can the 4 of
-/// [`can_references`], and for a parallel gripper also the 8 of
-/// [`can_edge_references`] (a suction cup cannot hold a narrow face).
+/// [`can_references`], and a parallel grasp of the second tool
+/// (`second_tool`: the estimator's [`EstimatorConfig::edge_gripper`] is
+/// set) also the 8 of [`can_edge_references`]: only that tool takes a can
+/// by its narrow face.
 #[allow(non_snake_case)] // frame names follow the project convention
 pub fn reference_errors(
     g: &crate::grasp::Grasp,
     camera_T_object: &Isometry3<f64>,
     shape: &Shape,
+    second_tool: bool,
 ) -> (f64, f64) {
     match *shape {
         Shape::Bottle(b) => errors(
@@ -345,8 +348,8 @@ pub fn reference_errors(
         Shape::Cuboid { half_extents_m } => {
             let edge = can_edge_references(camera_T_object, &half_extents_m);
             let edge: &[Isometry3<f64>] = match g.tool {
-                Tool::Parallel => &edge,
-                Tool::Suction => &[],
+                Tool::Parallel if second_tool => &edge,
+                _ => &[],
             };
             can_references(camera_T_object, &half_extents_m)
                 .iter()
@@ -461,6 +464,7 @@ pub fn run(
                 g,
                 &nearest.camera_T_object,
                 &scene.objects[nearest.object_index].shape,
+                cfg.edge_gripper().is_some(),
             );
             pos[ci].push(dp);
             rot[ci].push(da);
@@ -673,9 +677,10 @@ mod tests {
         assert_rotations_apart(&refs);
     }
 
-    /// A parallel grasp on a narrow face is measured against the narrow
-    /// faces' references; the same pose for a suction cup is at least 90°
-    /// from every broad-face reference.
+    /// A parallel grasp of the second tool on a narrow face is measured
+    /// against the narrow faces' references; the same pose for a parallel
+    /// primary gripper or a suction cup is at least 90° from every
+    /// broad-face reference.
     #[test]
     fn narrow_face_references_apply_to_the_parallel_gripper_only() {
         let camera_T_object = Isometry3::from_parts(
@@ -695,16 +700,19 @@ mod tests {
             opening_width_m: Some(0.042),
             pixel: [0.0, 0.0],
         };
-        let (dp, da) = reference_errors(&g, &camera_T_object, &shape);
+        let (dp, da) = reference_errors(&g, &camera_T_object, &shape, true);
         assert!(dp < 1e-9 && da < 1e-6, "{dp} mm, {da}°");
+        // Not for a parallel primary gripper, nor for a suction cup.
+        let (_, da) = reference_errors(&g, &camera_T_object, &shape, false);
+        assert!(da >= 90.0 - 1e-6, "{da}°");
         g.tool = Tool::Suction;
-        let (_, da) = reference_errors(&g, &camera_T_object, &shape);
+        let (_, da) = reference_errors(&g, &camera_T_object, &shape, true);
         assert!(da >= 90.0 - 1e-6, "{da}°");
         // A broad-face grasp keeps its reference with either tool.
         g.camera_T_grasp = can_references(&camera_T_object, &h)[2];
         for tool in [Tool::Suction, Tool::Parallel] {
             g.tool = tool;
-            let (dp, da) = reference_errors(&g, &camera_T_object, &shape);
+            let (dp, da) = reference_errors(&g, &camera_T_object, &shape, true);
             assert!(dp < 1e-9 && da < 1e-6, "{tool:?}: {dp} mm, {da}°");
         }
     }
@@ -738,7 +746,7 @@ mod tests {
         let nearest = nearest_annotation(&view.annotations, &g.camera_T_grasp).unwrap();
         assert_eq!(nearest.class, ObjectClass::Can);
         let shape = &scene.objects[nearest.object_index].shape;
-        let (dp, da) = reference_errors(&g, &nearest.camera_T_object, shape);
+        let (dp, da) = reference_errors(&g, &nearest.camera_T_object, shape, true);
         assert!(dp < 2.0 && da < 1.5, "{dp} mm, {da}°");
     }
 

@@ -212,9 +212,6 @@ struct Hypothesis {
 /// How far a parallel gripper's fingers reach below the top face of a can
 /// standing on a narrow side, metres (its pads close on the broad faces).
 pub const EDGE_FINGER_DEPTH_M: f64 = 0.025;
-/// Drop beside a long side of a can's narrow top face, metres: what the
-/// probes beyond it must find below the face plane.
-const EDGE_DROP_M: f64 = 0.010;
 
 /// The part of a can face a suction cup may be placed on, around the face
 /// centre: offsets along the long and short axes that keep the cup's lip on
@@ -504,10 +501,12 @@ struct SideProbes {
     above: usize,
     /// A surface not below it (a neighbour level with the face).
     level: usize,
-    /// A surface at least [`EDGE_DROP_M`] below it.
+    /// A surface at least [`COVER_HEIGHT_M`] below it.
     below: usize,
     /// Any depth at all.
     measured: usize,
+    /// Outside the image.
+    off_image: usize,
 }
 
 impl FaceSpans<'_, '_> {
@@ -527,6 +526,7 @@ impl FaceSpans<'_, '_> {
             let t = f0 + (f1 - f0) * (i as f64 + 0.5) / COVER_PROBES as f64;
             let q = self.centre + e * along + f * t;
             let Some((c, r)) = k.pixel_of(&q) else {
+                side.off_image += 1;
                 continue;
             };
             let d = f64::from(self.frame.depth.at(c, r));
@@ -539,7 +539,7 @@ impl FaceSpans<'_, '_> {
                 side.above += 1;
             } else if height > -COVER_HEIGHT_M {
                 side.level += 1;
-            } else if height <= -EDGE_DROP_M {
+            } else {
                 side.below += 1;
             }
         }
@@ -549,13 +549,15 @@ impl FaceSpans<'_, '_> {
     /// Whether the surface drops beyond both sides along `span`'s axis.
     /// On each side none of [`COVER_PROBES`] probes where the fingers go
     /// (`f_mid ± f_half` on the other axis) may find a surface above the
-    /// face or level with it; of those probes and as many along the whole
-    /// side, at least one must find it [`EDGE_DROP_M`] below, or none any
-    /// depth; and on at least one side one must find the drop. A strip of a
-    /// wider face continues level, a covered one has its cover above; a
-    /// side without any depth is the can's own broad face seen at grazing
-    /// incidence below the edge nearer the camera, which the sensor cannot
-    /// measure.
+    /// face or level with it, and none of those or of as many along the
+    /// whole side may fall outside the image; of them at least one must
+    /// find the surface [`COVER_HEIGHT_M`] or more below, on one side. The
+    /// other side may instead have no depth at all if it faces the camera:
+    /// below its edge the can's own broad face is seen at grazing incidence
+    /// there, which the sensor may not measure. A strip of a wider face
+    /// continues level; a covered one has its cover above (where the
+    /// cover's own side face, seen at grazing incidence, leaves no depth,
+    /// the fingers' clearance check still finds the cover's top).
     fn drops_beside(
         &self,
         span: (Vector3<f64>, f64, f64, Vector3<f64>, f64, f64),
@@ -568,8 +570,15 @@ impl FaceSpans<'_, '_> {
         for along in [hi + gap, lo - gap] {
             let fingers = self.beyond_side(&e, along, &f, f_mid - f_half, f_mid + f_half);
             let side = self.beyond_side(&e, along, &f, f0, f1);
-            let (below, measured) = (fingers.below + side.below, fingers.measured + side.measured);
-            if fingers.above > 0 || fingers.level > 0 || (below == 0 && measured > 0) {
+            let below = fingers.below + side.below;
+            let measured = fingers.measured + side.measured;
+            // The side's outward direction against the line of sight to it.
+            let faces_camera = -(self.centre + e * along).coords.dot(&(e * along.signum())) > 0.0;
+            let off_image = fingers.off_image + side.off_image;
+            if fingers.above > 0 || fingers.level > 0 || off_image > 0 {
+                return false;
+            }
+            if below == 0 && (measured > 0 || !faces_camera) {
                 return false;
             }
             drops += usize::from(below > 0);
@@ -1769,5 +1778,73 @@ mod tests {
                 if (long_m - 0.120).abs() < 0.008 && (short_m - 0.030).abs() < 0.008)
         });
         assert!(strip, "{:?}", ex.outcomes);
+    }
+
+    /// `drops_beside` on a synthetic overhead depth image: a 120 × 32 mm
+    /// face at 1 m, its centre 100 mm off the optical axis along y, so its
+    /// −y side faces the camera and its +y side faces away. What lies
+    /// beyond each long side decides.
+    #[test]
+    fn the_drop_beside_a_narrow_face_needs_evidence_on_both_sides() {
+        #[derive(Clone, Copy, Debug)]
+        enum Beyond {
+            Drop,
+            Level,
+            Cover,
+            NoDepth,
+        }
+        use Beyond::*;
+        let k = Intrinsics::from_hfov(640, 480, 60f64.to_radians());
+        let check = |centre_y: f64, lo: Beyond, hi: Beyond| {
+            let mut depth = DepthImage::empty(k.width, k.height);
+            for r in 0..k.height {
+                for c in 0..k.width {
+                    let p = k.deproject_pixel(c, r, 1.0);
+                    let dy = p.y - centre_y;
+                    let beyond = if p.x.abs() > 0.060 {
+                        Drop
+                    } else if dy > 0.016 {
+                        hi
+                    } else if dy < -0.016 {
+                        lo
+                    } else {
+                        Level
+                    };
+                    depth.data_m[(r * k.width + c) as usize] = match beyond {
+                        Drop => 1.08,
+                        Level => 1.0,
+                        Cover => 0.97,
+                        NoDepth => 0.0,
+                    };
+                }
+            }
+            let frame = Frame {
+                depth: &depth,
+                intrinsics: &k,
+                walls: None,
+                up_camera: -Vector3::z(),
+                detections: None,
+            };
+            let face = FaceSpans {
+                frame: &frame,
+                centre: Point3::new(0.0, centre_y, 1.0),
+                normal: -Vector3::z(),
+                tol_m: 0.008,
+            };
+            let span = (Vector3::y(), -0.013, 0.013, Vector3::x(), -0.057, 0.057);
+            face.drops_beside(span, 0.0, 0.011)
+        };
+        assert!(check(0.1, Drop, Drop));
+        // A strip of a wider face, or of a covered one.
+        assert!(!check(0.1, Drop, Level) && !check(0.1, Level, Drop));
+        assert!(!check(0.1, Drop, Cover) && !check(0.1, Cover, Drop));
+        // No depth on the side facing the camera: its own broad face at grazing
+        // incidence. Not on the side facing away, and not on both.
+        assert!(check(0.1, NoDepth, Drop));
+        assert!(!check(0.1, Drop, NoDepth));
+        assert!(!check(0.1, NoDepth, NoDepth));
+        // A side beyond the image's border is no evidence.
+        let border_y = 240.0 / k.fy - 0.02;
+        assert!(!check(border_y, Drop, Drop));
     }
 }
