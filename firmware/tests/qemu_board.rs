@@ -605,6 +605,8 @@ fn assert_preempted(line: &str) {
         field("hold_max") * 40 <= TICK_START_LATE_MAX_INSTRUCTIONS,
         "{line}"
     );
+    // Every servo period had its tick (Timer1's clock against the ticks).
+    assert_eq!(field("lost_ticks"), 0, "{line}");
     assert!(field("stack_used") < 8 * 1024, "{line}");
 }
 
@@ -867,7 +869,7 @@ fn qemu_board_stops_at_speed_on_an_underrun_and_on_the_watchdog() {
         "{stop}"
     );
     // The watchdog's stop planned in the main loop's hold (7,880–7,920,
-    // read modulo a SysTick period like every hold) stays within the
+    // timed on Timer1's clock like every hold) stays within the
     // bound of every other hold, and the planner's frames fit the running
     // board's stack.
     assert_preempted(&receive);

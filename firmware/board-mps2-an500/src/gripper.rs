@@ -7,16 +7,10 @@ use core::sync::atomic::{AtomicU32, Ordering};
 
 use ballista_firmware::GripperState;
 
+use crate::timer::TIMER0;
+
 /// FPGAIO LED register (bit 0: LED0).
 const FPGAIO_LED: usize = 0x4002_8000;
-/// CMSDK APB Timer0 registers.
-const TIMER0: usize = 0x4000_0000;
-const TIMER_CTRL: usize = 0x00;
-const TIMER_VALUE: usize = 0x04;
-const TIMER_RELOAD: usize = 0x08;
-const TIMER_INTCLEAR: usize = 0x0C;
-const TIMER_CTRL_EN: u32 = 1 << 0;
-const TIMER_CTRL_IRQ_EN: u32 = 1 << 3;
 /// Timer0's interrupt number on MPS2.
 pub const TIMER0_IRQ: u16 = 8;
 
@@ -50,18 +44,13 @@ pub fn set(state: GripperState) {
 
 /// Arms the one-shot to open the gripper `counts` timer counts from now.
 pub fn arm_release(counts: u32) {
-    write(TIMER0 + TIMER_CTRL, 0);
-    write(TIMER0 + TIMER_INTCLEAR, 1);
-    write(TIMER0 + TIMER_RELOAD, 0);
-    write(TIMER0 + TIMER_VALUE, counts.max(1));
-    write(TIMER0 + TIMER_CTRL, TIMER_CTRL_EN | TIMER_CTRL_IRQ_EN);
+    TIMER0.one_shot(counts);
 }
 
 /// Timer0 interrupt: open the gripper, stop the timer, note when.
 pub fn on_timer0(tick: u32, counts_into_tick: u32) {
     set(GripperState::Open);
-    write(TIMER0 + TIMER_CTRL, 0);
-    write(TIMER0 + TIMER_INTCLEAR, 1);
+    TIMER0.stop();
     FIRED_COUNTS.store(counts_into_tick, Ordering::Relaxed);
     FIRED_TICK.store(tick, Ordering::Release);
 }

@@ -25,6 +25,7 @@ mod gripper;
 mod plant;
 mod rx;
 mod stack;
+mod timer;
 mod uart;
 
 use core::cell::UnsafeCell;
@@ -83,7 +84,7 @@ static HEAP: Heap = Heap::empty();
 static TICKS: AtomicU32 = AtomicU32::new(0);
 
 /// The longest the main loop held the servo state (SysTick masked), in
-/// SysTick counts.
+/// system clock counts (Timer1's, as SysTick's).
 static HOLD_MAX: AtomicU32 = AtomicU32::new(0);
 
 /// The receive interrupt is off for a full queue: the main loop pends it
@@ -145,6 +146,16 @@ struct Servo {
     start_late_max: u32,
     /// Ticks that ran into the next period.
     overruns: u32,
+    /// Timer1's clock at the last tick ([`timer::clock_counts`]).
+    clock_last: u32,
+    /// Clock counts from SysTick's start to the last tick, extended past
+    /// the clock's 32 bits tick by tick.
+    clock_elapsed: u64,
+    /// Servo periods that passed without their tick: SysTick was held
+    /// (masked, or a tick ran) through more than one period, so its
+    /// exception, pending once, stood for two. The controller's clock
+    /// (ticks handled × the period) is behind real time by as many periods.
+    lost_ticks: u64,
     logq: LogWriter,
 }
 
@@ -161,19 +172,20 @@ static EXECUTOR: Slot<Executor> = Slot::uninit();
 /// Runs `f` on the servo state from the main loop, SysTick masked (BASEPRI
 /// at its priority; Timer0 and the receive interrupt still run). A tick due
 /// meanwhile starts when `f` returns. The longest hold is logged
-/// (`hold_max`, SysTick counts, read modulo a period). Holds are short
+/// (`hold_max`, system clock counts, from Timer1: in full, however long).
+/// Holds are short
 /// copies and look-ups, or the watchdog's stop, planned in its hold as a
 /// faulting tick plans its own (at most 8,880 instructions measured).
 fn with_servo<R>(f: impl FnOnce(&mut Servo) -> R) -> R {
     let old = basepri::read();
     basepri_max::write(SYSTICK_PRIORITY);
     compiler_fence(Ordering::SeqCst);
-    let before = SYST::get_current();
+    let before = timer::clock_counts();
     // SAFETY: SysTick is masked, and the state was written before its
     // interrupt was enabled (`main`).
     let r = f(unsafe { (*SERVO.get()).assume_init_mut() });
     HOLD_MAX.fetch_max(
-        counts_between(before, SYST::get_current()),
+        timer::clock_counts().wrapping_sub(before),
         Ordering::Relaxed,
     );
     compiler_fence(Ordering::SeqCst);
@@ -256,20 +268,6 @@ fn counts_between(before: u32, after: u32) -> u32 {
     }
 }
 
-/// SysTick counts since boot modulo 2³² (171 s), from the main loop, where
-/// SysTick preempts: the tick count and the counter, read until the tick
-/// count holds still. Differences (`wrapping_sub`) time spans up to 171 s.
-fn counts_since_boot() -> u32 {
-    let per_tick = SYST::get_reload() + 1;
-    loop {
-        let ticks = TICKS.load(Ordering::Acquire);
-        let into = counts_into_tick();
-        if TICKS.load(Ordering::Acquire) == ticks && !SCB::is_pendst_pending() {
-            return ticks.wrapping_mul(per_tick).wrapping_add(into);
-        }
-    }
-}
-
 /// Cost in SysTick counts of a repeated piece of work (the ticks of one
 /// phase, the receive calls): how often, the sum, the largest.
 #[derive(Default)]
@@ -294,6 +292,13 @@ impl Servo {
     fn tick(&mut self, tick: u32, late: u32) {
         self.start_late_max = self.start_late_max.max(late);
         self.ticks_handled = self.ticks_handled.wrapping_add(1);
+        // The periods the clock shows since SysTick started, against the
+        // ticks begun (a tick begins less than a period after its SysTick).
+        let clock = timer::clock_counts();
+        self.clock_elapsed += u64::from(clock.wrapping_sub(self.clock_last));
+        self.clock_last = clock;
+        let periods = self.clock_elapsed / u64::from(self.period_us * COUNTS_PER_US);
+        self.lost_ticks = periods.saturating_sub(u64::from(tick));
         let period_us = self.period_us;
         let now_us = self.ticks_handled * u64::from(period_us);
         self.now_us = now_us;
@@ -425,6 +430,9 @@ fn init_statics(config: ControllerConfig) -> Statics {
             stopping: WorkCost::default(),
             start_late_max: 0,
             overruns: 0,
+            clock_last: 0,
+            clock_elapsed: 0,
+            lost_ticks: 0,
             logq: log_writer,
         });
     }
@@ -485,6 +493,10 @@ fn main() -> ! {
     core.SYST.set_reload(period_us * COUNTS_PER_US - 1);
     core.SYST.clear_current();
     core.SYST.enable_interrupt();
+    // The clock starts with SysTick, for the lost-tick count.
+    timer::start_clock();
+    let clock_start = timer::clock_counts();
+    with_servo(|s| s.clock_last = clock_start);
     core.SYST.enable_counter();
     uart.set_rx_interrupt(true);
     // SAFETY: the Timer0 handler only touches the gripper output and
@@ -509,10 +521,10 @@ fn main() -> ! {
         // only to look up and to buffer, never while it checks knots.
         let n = rx_reader.read(&mut rx);
         if n > 0 {
-            let before = counts_since_boot();
+            let before = timer::clock_counts();
             link.receive(&mut executor, &rx[..n], now_us);
             // Wall time, the ticks that preempted the call included.
-            receiving.add(counts_since_boot().wrapping_sub(before));
+            receiving.add(timer::clock_counts().wrapping_sub(before));
         }
         if n > 0 && RX_PAUSED.load(Ordering::Acquire) {
             // The queue filled and the interrupt went off, a byte left in
@@ -543,12 +555,13 @@ fn main() -> ! {
                 }
                 if report {
                     s.logq.line(format_args!(
-                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} rx_full={} rx_overruns={} stack_used={}",
+                        "bench_receive calls={} counts={} max={} tick_start_late_max={} hold_max={} lost_ticks={} rx_full={} rx_overruns={} stack_used={}",
                         receiving.count,
                         receiving.counts,
                         receiving.max,
                         s.start_late_max,
                         HOLD_MAX.load(Ordering::Relaxed),
+                        s.lost_ticks,
                         RX_FULL.load(Ordering::Relaxed),
                         RX_OVERRUNS.load(Ordering::Relaxed),
                         stack_used
