@@ -510,6 +510,10 @@ fn qemu_board_handshakes_throws_and_reports_release_and_done() {
         .unwrap_or_else(|| panic!("no boot stack figure in {boot}"));
     println!("board boot: stack used at boot {boot_stack} B");
     assert!(boot_stack < 8 * 1024, "{boot}");
+    // The lost-tick count, checked at boot: a hold of 2.5 servo periods
+    // loses one tick, and the board counts it.
+    let check = log_line(&mut host, 0, "clock self-check", Duration::from_secs(5));
+    assert_eq!(log_field(&check, "lost_ticks"), 1, "{check}");
 }
 
 /// The first board log line from index `start` on that begins with

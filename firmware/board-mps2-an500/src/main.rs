@@ -156,6 +156,8 @@ struct Servo {
     /// exception, pending once, stood for two. The controller's clock
     /// (ticks handled × the period) is behind real time by as many periods.
     lost_ticks: u64,
+    /// `lost_ticks` after the boot's self-check, which loses one on purpose.
+    lost_at_boot: u64,
     logq: LogWriter,
 }
 
@@ -433,6 +435,7 @@ fn init_statics(config: ControllerConfig) -> Statics {
             clock_last: 0,
             clock_elapsed: 0,
             lost_ticks: 0,
+            lost_at_boot: 0,
             logq: log_writer,
         });
     }
@@ -498,6 +501,25 @@ fn main() -> ! {
     let clock_start = timer::clock_counts();
     with_servo(|s| s.clock_last = clock_start);
     core.SYST.enable_counter();
+    // The lost-tick count checks itself: with the servo state held for two
+    // and a half periods, the SysTicks at the first and the second period
+    // come as one exception, and one period passes without its tick. Before
+    // any session; the figures the bench lines report start after it.
+    let per_tick = period_us * COUNTS_PER_US;
+    with_servo(|_| {
+        let held_from = timer::clock_counts();
+        while timer::clock_counts().wrapping_sub(held_from) < per_tick / 2 * 5 {}
+    });
+    let lost_at_boot = with_servo(|s| {
+        s.lost_at_boot = s.lost_ticks;
+        s.start_late_max = 0;
+        s.lost_ticks
+    });
+    HOLD_MAX.store(0, Ordering::Relaxed);
+    let _ = writeln!(
+        log,
+        "clock self-check: servo state held 2.5 periods, lost_ticks={lost_at_boot} (1 expected)"
+    );
     uart.set_rx_interrupt(true);
     // SAFETY: the Timer0 handler only touches the gripper output and
     // atomics; UART0's receive handler only its queue end and the UART's
@@ -561,7 +583,7 @@ fn main() -> ! {
                         receiving.max,
                         s.start_late_max,
                         HOLD_MAX.load(Ordering::Relaxed),
-                        s.lost_ticks,
+                        s.lost_ticks - s.lost_at_boot,
                         RX_FULL.load(Ordering::Relaxed),
                         RX_OVERRUNS.load(Ordering::Relaxed),
                         stack_used
