@@ -493,7 +493,7 @@ fn qemu_board_handshakes_throws_and_reports_release_and_done() {
         switched.abs_diff(fired_at) <= 20,
         "output switched at {switched} µs, planned {fired_at} µs: {armed:?}"
     );
-    // The boot's stack: the statics are built in place (6,120 B measured;
+    // The boot's stack: the statics are built in place (6,112–6,128 B measured;
     // 50,648 B when the executor, ≈ 25 KiB, passed through the stack twice,
     // and 29,848 B in a review's build that copied it once).
     let boot = log_line(
@@ -514,6 +514,11 @@ fn qemu_board_handshakes_throws_and_reports_release_and_done() {
     // loses one tick, and the board counts it.
     let check = log_line(&mut host, 0, "clock self-check", Duration::from_secs(5));
     assert_eq!(log_field(&check, "lost_ticks"), 1, "{check}");
+    // And none lost since, through the throw (a bench line comes every
+    // 1,000 ticks).
+    let start = host.log_lines.len();
+    let line = log_line(&mut host, start, "bench_receive ", Duration::from_secs(30));
+    assert_eq!(log_field(&line, "lost_ticks"), 0, "{line}");
 }
 
 /// The first board log line from index `start` on that begins with

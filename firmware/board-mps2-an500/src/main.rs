@@ -12,7 +12,7 @@
 //! release one-shot (Timer0) has the higher priority and is never masked.
 //!
 //! - UART0: the Ballista protocol (COBS frames).
-//! - UART1: a text log — boot, tick cost in SysTick counts, release timing.
+//! - UART1: a text log — boot, tick cost in system clock counts, release timing.
 #![no_std]
 #![no_main]
 
@@ -146,11 +146,10 @@ struct Servo {
     start_late_max: u32,
     /// Ticks that ran into the next period.
     overruns: u32,
-    /// Timer1's clock at the last tick ([`timer::clock_counts`]).
-    clock_last: u32,
-    /// Clock counts from SysTick's start to the last tick, extended past
-    /// the clock's 32 bits tick by tick.
-    clock_elapsed: u64,
+    /// Timer1's clock ([`timer::clock_counts`]) at the SysTick that began
+    /// the last tick (its reading less how late the tick began); at
+    /// SysTick's start before the first.
+    systick_clock: u32,
     /// Servo periods that passed without their tick: SysTick was held
     /// (masked, or a tick ran) through more than one period, so its
     /// exception, pending once, stood for two. The controller's clock
@@ -270,7 +269,7 @@ fn counts_between(before: u32, after: u32) -> u32 {
     }
 }
 
-/// Cost in SysTick counts of a repeated piece of work (the ticks of one
+/// Cost in system clock counts of a repeated piece of work (the ticks of one
 /// phase, the receive calls): how often, the sum, the largest.
 #[derive(Default)]
 struct WorkCost {
@@ -294,13 +293,15 @@ impl Servo {
     fn tick(&mut self, tick: u32, late: u32) {
         self.start_late_max = self.start_late_max.max(late);
         self.ticks_handled = self.ticks_handled.wrapping_add(1);
-        // The periods the clock shows since SysTick started, against the
-        // ticks begun (a tick begins less than a period after its SysTick).
-        let clock = timer::clock_counts();
-        self.clock_elapsed += u64::from(clock.wrapping_sub(self.clock_last));
-        self.clock_last = clock;
-        let periods = self.clock_elapsed / u64::from(self.period_us * COUNTS_PER_US);
-        self.lost_ticks = periods.saturating_sub(u64::from(tick));
+        // Periods from the last tick's SysTick to this one's, on the clock
+        // (rounded: the clock is read a little after `late`); one each,
+        // unless ticks were lost in between. Ticks come far less than the
+        // clock's 171 s apart.
+        let per_tick = self.period_us * COUNTS_PER_US;
+        let systick_clock = timer::clock_counts().wrapping_sub(late);
+        let periods = (systick_clock.wrapping_sub(self.systick_clock) + per_tick / 2) / per_tick;
+        self.systick_clock = systick_clock;
+        self.lost_ticks += u64::from(periods.saturating_sub(1));
         let period_us = self.period_us;
         let now_us = self.ticks_handled * u64::from(period_us);
         self.now_us = now_us;
@@ -432,8 +433,7 @@ fn init_statics(config: ControllerConfig) -> Statics {
             stopping: WorkCost::default(),
             start_late_max: 0,
             overruns: 0,
-            clock_last: 0,
-            clock_elapsed: 0,
+            systick_clock: 0,
             lost_ticks: 0,
             lost_at_boot: 0,
             logq: log_writer,
@@ -499,17 +499,26 @@ fn main() -> ! {
     // The clock starts with SysTick, for the lost-tick count.
     timer::start_clock();
     let clock_start = timer::clock_counts();
-    with_servo(|s| s.clock_last = clock_start);
+    with_servo(|s| s.systick_clock = clock_start);
     core.SYST.enable_counter();
     // The lost-tick count checks itself: with the servo state held for two
-    // and a half periods, the SysTicks at the first and the second period
-    // come as one exception, and one period passes without its tick. Before
-    // any session; the figures the bench lines report start after it.
+    // and a half periods from SysTick's start, the SysTicks at the first
+    // and the second period come as one exception, and one period passes
+    // without its tick (a hold of that length begun half a period or more
+    // into a period would lose two). Before any session; the figures the
+    // bench lines report start after it.
     let per_tick = period_us * COUNTS_PER_US;
     with_servo(|_| {
         let held_from = timer::clock_counts();
         while timer::clock_counts().wrapping_sub(held_from) < per_tick / 2 * 5 {}
     });
+    // The pending tick runs once BASEPRI is lowered; the architecture
+    // promises that only after an instruction barrier (QEMU at once).
+    cortex_m::asm::isb();
+    let waited_from = timer::clock_counts();
+    while TICKS.load(Ordering::Acquire) == 0
+        && timer::clock_counts().wrapping_sub(waited_from) < per_tick
+    {}
     let lost_at_boot = with_servo(|s| {
         s.lost_at_boot = s.lost_ticks;
         s.start_late_max = 0;
@@ -583,7 +592,7 @@ fn main() -> ! {
                         receiving.max,
                         s.start_late_max,
                         HOLD_MAX.load(Ordering::Relaxed),
-                        s.lost_ticks - s.lost_at_boot,
+                        s.lost_ticks.saturating_sub(s.lost_at_boot),
                         RX_FULL.load(Ordering::Relaxed),
                         RX_OVERRUNS.load(Ordering::Relaxed),
                         stack_used

@@ -46,16 +46,20 @@ impl ApbTimer {
     }
 }
 
-/// Starts Timer1 counting down from 2³² − 1, without an interrupt.
+/// Counts before the clock first wraps: 0.5 s at 25 MHz, so that every
+/// run of the board crosses a wrap early.
+const FIRST_WRAP_COUNTS: u32 = 12_500_000;
+
+/// Starts Timer1 counting down, reloading 2³² − 1, without an interrupt.
 pub fn start_clock() {
     TIMER1.stop();
     TIMER1.write(RELOAD, u32::MAX);
-    TIMER1.write(VALUE, u32::MAX);
+    TIMER1.write(VALUE, FIRST_WRAP_COUNTS);
     TIMER1.write(CTRL, CTRL_EN);
 }
 
-/// System clock counts since [`start_clock`], modulo 2³² (171 s at
-/// 25 MHz): differences taken with `wrapping_sub` time spans up to that,
+/// System clock counts, modulo 2³² (171 s at 25 MHz), from an arbitrary
+/// start: differences taken with `wrapping_sub` time spans up to that,
 /// whatever SysTick's period.
 pub fn clock_counts() -> u32 {
     u32::MAX - TIMER1.read(VALUE)
