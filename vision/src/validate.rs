@@ -17,7 +17,7 @@
 //! the generated scenes do that.
 
 use crate::grasp::collision::BinWalls;
-use crate::grasp::{estimate, EstimatorConfig, Frame, Gripper, Tool};
+use crate::grasp::{edge_gripper, estimate, EstimatorConfig, Frame, Gripper, Tool};
 use crate::scene::objects::{ObjectClass, Shape};
 use crate::scene::{
     bop, generate_scene, Annotation, GeneratedScene, Preset, SceneConfig, Sensor, View,
@@ -346,14 +346,11 @@ pub fn reference_errors(
             &bottle_reference(camera_T_object, &g.camera_T_grasp, b.body_radius_m),
         ),
         Shape::Cuboid { half_extents_m } => {
-            let edge = can_edge_references(camera_T_object, &half_extents_m);
-            let edge: &[Isometry3<f64>] = match g.tool {
-                Tool::Parallel if second_tool => &edge,
-                _ => &[],
-            };
+            let edge = (g.tool == Tool::Parallel && second_tool)
+                .then(|| can_edge_references(camera_T_object, &half_extents_m));
             can_references(camera_T_object, &half_extents_m)
                 .iter()
-                .chain(edge)
+                .chain(edge.iter().flatten())
                 .map(|r| errors(&g.camera_T_grasp, r))
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("at least four references")
@@ -585,11 +582,9 @@ pub fn format_table(r: &ValidationReport) -> String {
     s.push_str(&format!(
         "tools: {}{}; parallel-gripper grasps: {} bottle, {} can\n",
         tool(&r.gripper),
-        match r.second_tool.filter(|g| g.tool() == Tool::Parallel) {
-            Some(_) if r.gripper.tool() == Tool::Suction => {
-                ", and a parallel gripper for cans on a narrow side"
-            }
-            _ => "",
+        match edge_gripper(&r.gripper, r.second_tool) {
+            Some(_) => ", and a parallel gripper for cans on a narrow side",
+            None => "",
         },
         r.bottle.parallel_grasps,
         r.can.parallel_grasps

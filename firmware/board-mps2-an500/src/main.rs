@@ -154,9 +154,8 @@ struct Servo {
     /// (masked, or a tick ran) through more than one period, so its
     /// exception, pending once, stood for two. The controller's clock
     /// (ticks handled × the period) is behind real time by as many periods.
+    /// Counted from the boot's self-check, which loses one on purpose.
     lost_ticks: u64,
-    /// `lost_ticks` after the boot's self-check, which loses one on purpose.
-    lost_at_boot: u64,
     logq: LogWriter,
 }
 
@@ -435,7 +434,6 @@ fn init_statics(config: ControllerConfig) -> Statics {
             overruns: 0,
             systick_clock: 0,
             lost_ticks: 0,
-            lost_at_boot: 0,
             logq: log_writer,
         });
     }
@@ -520,9 +518,8 @@ fn main() -> ! {
         && timer::clock_counts().wrapping_sub(waited_from) < per_tick
     {}
     let lost_at_boot = with_servo(|s| {
-        s.lost_at_boot = s.lost_ticks;
         s.start_late_max = 0;
-        s.lost_ticks
+        core::mem::take(&mut s.lost_ticks)
     });
     HOLD_MAX.store(0, Ordering::Relaxed);
     let _ = writeln!(
@@ -592,7 +589,7 @@ fn main() -> ! {
                         receiving.max,
                         s.start_late_max,
                         HOLD_MAX.load(Ordering::Relaxed),
-                        s.lost_ticks.saturating_sub(s.lost_at_boot),
+                        s.lost_ticks,
                         RX_FULL.load(Ordering::Relaxed),
                         RX_OVERRUNS.load(Ordering::Relaxed),
                         stack_used

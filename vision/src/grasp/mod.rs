@@ -135,10 +135,16 @@ impl EstimatorConfig {
     /// The parallel gripper that grasps a can standing on a narrow side:
     /// `second_tool`, when it is a parallel gripper beside a suction cup.
     pub fn edge_gripper(&self) -> Option<Gripper> {
-        match (self.gripper.tool(), self.second_tool) {
-            (Tool::Suction, Some(g)) if g.tool() == Tool::Parallel => Some(g),
-            _ => None,
-        }
+        edge_gripper(&self.gripper, self.second_tool)
+    }
+}
+
+/// The gripper that grasps a can standing on a narrow side, for a cell
+/// with `gripper` and `second_tool` ([`EstimatorConfig::edge_gripper`]).
+pub fn edge_gripper(gripper: &Gripper, second_tool: Option<Gripper>) -> Option<Gripper> {
+    match (gripper.tool(), second_tool) {
+        (Tool::Suction, Some(g)) if g.tool() == Tool::Parallel => Some(g),
+        _ => None,
     }
 }
 
