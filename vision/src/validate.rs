@@ -712,6 +712,36 @@ mod tests {
         }
     }
 
+    /// Pile `index` of seed 1's validation piles, its cans' annotations, and
+    /// the estimator configured for its sensor.
+    fn seed_1_pile(
+        index: usize,
+        sensor: &Sensor,
+    ) -> (ProtocolPile, Vec<Annotation>, EstimatorConfig) {
+        let pile = ProtocolPile::generate(index, 1000, 1, sensor, Mixes::RandomShare);
+        let cans = pile
+            .view()
+            .annotations
+            .iter()
+            .filter(|a| a.class == ObjectClass::Can)
+            .cloned()
+            .collect();
+        let cfg = EstimatorConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..EstimatorConfig::default()
+        };
+        (pile, cans, cfg)
+    }
+
+    /// Position (mm) and rotation (°) errors of a valid can grasp `g` in
+    /// `pile`, against the object nearest it, which must be a can.
+    fn can_errors(pile: &ProtocolPile, g: &crate::grasp::Grasp, second_tool: bool) -> (f64, f64) {
+        let nearest = nearest_annotation(&pile.view().annotations, &g.camera_T_grasp).unwrap();
+        assert_eq!(nearest.class, ObjectClass::Can);
+        let shape = &pile.scene.objects[nearest.object_index].shape;
+        reference_errors(g, &nearest.camera_T_object, shape, second_tool)
+    }
+
     /// Scene 354 of seed 1's validation piles (mix20) holds one can,
     /// standing on its 120 × 32 mm side: the cup finds no grasp of it, the
     /// parallel second tool one that the protocol measures within the
@@ -719,29 +749,34 @@ mod tests {
     #[test]
     fn a_generated_can_on_edge_is_grasped_by_the_second_tool_near_its_reference() {
         let sensor = Sensor::zivid().with_width(960);
-        let pile = ProtocolPile::generate(354, 1000, 1, &sensor, Mixes::RandomShare);
-        let (scene, view, up_camera) = (&pile.scene, pile.view(), pile.up_camera);
-        let frame = pile.frame(&sensor);
-        let cans: Vec<_> = view
-            .annotations
-            .iter()
-            .filter(|a| a.class == ObjectClass::Can)
-            .collect();
+        let (pile, cans, mut cfg) = seed_1_pile(354, &sensor);
+        let (frame, up_camera) = (pile.frame(&sensor), pile.up_camera);
         assert_eq!(cans.len(), 1);
-        assert!(tilt_deg(cans[0], &up_camera) > 85.0 && !exposed(cans[0], &up_camera));
-        let mut cfg = EstimatorConfig {
-            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
-            ..EstimatorConfig::default()
-        };
+        assert!(tilt_deg(&cans[0], &up_camera) > 85.0 && !exposed(&cans[0], &up_camera));
         let one = estimate(&frame, &cfg, Some(ObjectClass::Can), 1);
         assert!(one.iter().all(|g| !g.valid), "{one:?}");
         cfg.second_tool = Some(Gripper::PARALLEL);
         let g = estimate(&frame, &cfg, Some(ObjectClass::Can), 1)[0];
         assert!(g.valid && g.tool == Tool::Parallel, "{g:?}");
-        let nearest = nearest_annotation(&view.annotations, &g.camera_T_grasp).unwrap();
-        assert_eq!(nearest.class, ObjectClass::Can);
-        let shape = &scene.objects[nearest.object_index].shape;
-        let (dp, da) = reference_errors(&g, &nearest.camera_T_object, shape, true);
+        let (dp, da) = can_errors(&pile, &g, true);
+        assert!(dp < 2.0 && da < 1.5, "{dp} mm, {da}°");
+    }
+
+    /// Scene 760 of seed 1's validation piles (mix100) holds two cans, 45 %
+    /// and 82 % visible, each partly under other objects: no can is exposed,
+    /// and the cup's grasp is on a face under a cover, at its reference.
+    #[test]
+    fn a_generated_can_partly_under_a_cover_is_grasped_at_its_reference() {
+        let sensor = Sensor::zivid().with_width(960);
+        let (pile, cans, cfg) = seed_1_pile(760, &sensor);
+        assert_eq!(cans.len(), 2);
+        let up_camera = pile.up_camera;
+        assert!(cans
+            .iter()
+            .all(|a| !exposed(a, &up_camera) && a.visible_fraction < 0.9));
+        let g = estimate(&pile.frame(&sensor), &cfg, Some(ObjectClass::Can), 1)[0];
+        assert!(g.valid && g.tool == Tool::Suction, "{g:?}");
+        let (dp, da) = can_errors(&pile, &g, false);
         assert!(dp < 2.0 && da < 1.5, "{dp} mm, {da}°");
     }
 

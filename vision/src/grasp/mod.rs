@@ -213,6 +213,9 @@ struct Hypothesis {
     face: Option<FaceArea>,
     /// A can standing on a narrow side, for [`EstimatorConfig::edge_gripper`].
     edge: bool,
+    /// A can face partly hidden under something lying on it: grasped only
+    /// where no other grasp is valid.
+    covered: bool,
 }
 
 /// How far a parallel gripper's fingers reach below the top face of a can
@@ -446,11 +449,33 @@ fn try_bottle(
         finger_depth_m: b.body_radius_m,
         face: None,
         edge: false,
+        covered: false,
     })
 }
 
 /// Shortest visible span of a covered can face side, as a fraction of its length.
 const MIN_COVERED_SPAN_FRACTION: f64 = 0.4;
+/// Share of its rectangle a can face must fill unless the rest is shown
+/// hidden under a cover ([`ModelFaceSamples::hidden_under_cover`]).
+const MIN_FACE_COVERAGE: f64 = 0.88;
+/// Samples along the long and the short side of the model face.
+const MODEL_FACE_SAMPLES: (usize, usize) = (13, 9);
+/// Inset of the model face's samples from its sides, metres (the placed
+/// face may be a few millimetres off, and its border pixels slope away).
+const MODEL_FACE_INSET_M: f64 = 0.008;
+/// Smallest share of the model face's samples that must find its plane
+/// for a face hidden in part under a cover.
+const MIN_HIDDEN_FACE_ON_FRACTION: f64 = 0.5;
+/// Largest share of the samples that may find neither the plane nor a
+/// cover above it (something below the plane, or between it and the
+/// cover height), or no depth.
+const MAX_HIDDEN_FACE_STRAY_FRACTION: f64 = 0.03;
+/// Distance beyond the model face's sides of [`FaceSpans::drops_around`]'s
+/// probes, metres.
+const MODEL_FACE_GAP_M: f64 = 0.006;
+/// Smallest share of the probes around a face hidden in part under a cover
+/// that must find the surface [`COVER_HEIGHT_M`] or more below it.
+const MIN_COVERED_FACE_DROP_FRACTION: f64 = 0.25;
 /// Height above the face plane from which a point outside it covers the face, metres.
 const COVER_HEIGHT_M: f64 = 0.005;
 /// Probes along each side of a can face for a covering object.
@@ -462,6 +487,8 @@ struct FaceSpans<'a, 'f> {
     centre: Point3<f64>,
     normal: Vector3<f64>,
     tol_m: f64,
+    /// Distance from the plane within which a point is on the face, metres.
+    plane_tol_m: f64,
 }
 
 /// What the crease test takes off a plane region at `p` along its in-plane
@@ -515,7 +542,103 @@ struct SideProbes {
     off_image: usize,
 }
 
+/// What samples on a grid over the model face, as a hypothesis places it, found.
+#[derive(Debug, Clone, Copy, Default)]
+struct ModelFaceSamples {
+    /// Samples taken.
+    total: usize,
+    /// On the face plane (within the plane-fit tolerance).
+    on: usize,
+    /// Hidden: the camera sees something at least [`COVER_HEIGHT_M`] above
+    /// the plane there.
+    above: usize,
+    /// Neither: below the plane, just above it, without depth, or outside
+    /// the image.
+    stray: usize,
+}
+
+impl ModelFaceSamples {
+    /// Whether the face is one face partly hidden under a cover: at least
+    /// [`MIN_HIDDEN_FACE_ON_FRACTION`] of the samples on its plane, the
+    /// others hidden under something above it, but for at most
+    /// [`MAX_HIDDEN_FACE_STRAY_FRACTION`]. A region of two faces, or a face
+    /// placed where the can is not, has samples where the surface is below
+    /// the plane.
+    fn hidden_under_cover(&self) -> bool {
+        let n = self.total.max(1) as f64;
+        self.on as f64 >= MIN_HIDDEN_FACE_ON_FRACTION * n
+            && self.stray as f64 <= MAX_HIDDEN_FACE_STRAY_FRACTION * n
+            && self.on + self.above + self.stray == self.total
+    }
+}
+
 impl FaceSpans<'_, '_> {
+    /// Samples [`MODEL_FACE_SAMPLES`] points of the model face centred at
+    /// `p` (on the face plane), `half_long` along `long` and `half_short`
+    /// along `short`, [`MODEL_FACE_INSET_M`] in from its sides.
+    fn model_face_samples(
+        &self,
+        p: &Point3<f64>,
+        long: &Vector3<f64>,
+        half_long: f64,
+        short: &Vector3<f64>,
+        half_short: f64,
+    ) -> ModelFaceSamples {
+        let k = self.frame.intrinsics;
+        let (nl, ns) = MODEL_FACE_SAMPLES;
+        let at = |i: usize, n: usize, half: f64| {
+            let reach = half - MODEL_FACE_INSET_M;
+            -reach + 2.0 * reach * i as f64 / (n - 1) as f64
+        };
+        let mut s = ModelFaceSamples::default();
+        for i in 0..nl {
+            for j in 0..ns {
+                s.total += 1;
+                let q = p + long * at(i, nl, half_long) + short * at(j, ns, half_short);
+                let Some((c, r)) = k.pixel_of(&q) else {
+                    s.stray += 1;
+                    continue;
+                };
+                let d = f64::from(self.frame.depth.at(c, r));
+                if d <= 0.0 {
+                    s.stray += 1;
+                    continue;
+                }
+                let height = (k.deproject_pixel(c, r, d) - p).dot(&self.normal);
+                if height.abs() <= self.plane_tol_m {
+                    s.on += 1;
+                } else if height >= COVER_HEIGHT_M {
+                    s.above += 1;
+                } else {
+                    s.stray += 1;
+                }
+            }
+        }
+        s
+    }
+
+    /// Whether the surface drops beyond at least
+    /// [`MIN_COVERED_FACE_DROP_FRACTION`] of [`COVER_PROBES`] probes along
+    /// each of the 4 sides of the model face (centred at `mid` on each
+    /// axis, `half` along it), [`MODEL_FACE_GAP_M`] beyond them.
+    fn drops_around(
+        &self,
+        long: (Vector3<f64>, f64, f64),
+        short: (Vector3<f64>, f64, f64),
+    ) -> bool {
+        let mut probes = SideProbes::default();
+        for ((e, e_mid, e_half), (f, f_mid, f_half)) in [(long, short), (short, long)] {
+            for along in [
+                e_mid + e_half + MODEL_FACE_GAP_M,
+                e_mid - e_half - MODEL_FACE_GAP_M,
+            ] {
+                let side = self.beyond_side(&e, along, &f, f_mid - f_half, f_mid + f_half);
+                probes.below += side.below;
+            }
+        }
+        probes.below as f64 >= MIN_COVERED_FACE_DROP_FRACTION * (4 * COVER_PROBES) as f64
+    }
+
     /// Probes just beyond the side of the face at `along` on axis `e`, the
     /// other axis `f` spanning `f0..f1`.
     fn beyond_side(
@@ -761,7 +884,8 @@ fn try_can(
     pixel_count: usize,
 ) -> Result<Hypothesis, Refusal> {
     let h = cfg.can_half_extents_m;
-    let (plane, inliers) = fit::fit_plane(pts, 0.0015 + 3.0 * sigma_m).ok_or(Refusal::PlaneFit)?;
+    let plane_tol_m = 0.0015 + 3.0 * sigma_m;
+    let (plane, inliers) = fit::fit_plane(pts, plane_tol_m).ok_or(Refusal::PlaneFit)?;
     // A side face merged into the region is shed by the inlier band.
     if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
         return Err(Refusal::PlaneFit);
@@ -805,6 +929,7 @@ fn try_can(
         centre: c,
         normal: n,
         tol_m: tol,
+        plane_tol_m,
     };
     let e1_span = (e1, a0, a1, e2, b0, b1);
     let e2_span = (e2, b0, b1, e1, a0, a1);
@@ -845,12 +970,24 @@ fn try_can(
     let px_area = (c.z / k.fx) * (c.z / k.fy) / n.dot(&ray).abs().max(0.2);
     let expected = len1 * len2 / px_area;
     let inlier_pixels = pixel_count as f64 * plane.inlier_fraction;
-    if inlier_pixels < 0.88 * expected {
+    let p = c + long_axis * long_mid + short_axis * short_mid;
+    // A broad face partly hidden under an object lying on it (a corner, a
+    // strip) is still one face when every part of the model face the
+    // camera does not see on the plane is hidden by something above it,
+    // and the surface drops beyond enough of its sides (a patch of the bin
+    // floor framed by objects has none that does).
+    let covered = inlier_pixels < MIN_FACE_COVERAGE * expected;
+    if covered
+        && (edge
+            || !face
+                .model_face_samples(&p, &long_axis, h[1], &short_axis, h[0])
+                .hidden_under_cover()
+            || !face.drops_around((long_axis, long_mid, h[1]), (short_axis, short_mid, h[0])))
+    {
         return Err(Refusal::FaceCoverage {
             fraction: inlier_pixels / expected,
         });
     }
-    let p = c + long_axis * long_mid + short_axis * short_mid;
     // Off-centre cup positions: the lip stays on the measured face (the
     // eroded inlier spans) and on the model face, with a margin.
     let face_area = match cfg.gripper {
@@ -869,7 +1006,7 @@ fn try_can(
                 short_axis,
                 long_m: span(&long_axis, long_mid, h[1]),
                 short_m: span(&short_axis, short_mid, h[0]),
-                tol_m: 0.0015 + 3.0 * sigma_m,
+                tol_m: plane_tol_m,
             })
         }
         Gripper::Parallel { .. } => None,
@@ -888,6 +1025,7 @@ fn try_can(
         finger_depth_m: if edge { EDGE_FINGER_DEPTH_M } else { h[2] },
         face: face_area,
         edge,
+        covered,
     })
 }
 
@@ -957,6 +1095,10 @@ pub fn explain(
         grasps,
     }
 }
+
+/// A can face whose cup may go off its centre: (segment, score height, pose
+/// at the centre, face area, half width, finger depth).
+type Deferred = (usize, f64, Isometry3<f64>, Option<FaceArea>, f64, f64);
 
 /// Segmentation, per-segment outcomes and ranks recorded by [`search`].
 type Trace = (segment::Segmentation, Vec<RegionOutcome>, Vec<usize>);
@@ -1030,10 +1172,14 @@ fn search(
     let mut valid = Vec::new();
     let mut invalid = Vec::new();
     let mut outcomes = vec![RegionOutcome::NotExamined; seg.segments.len()];
-    // Can faces refused at their centre for a wall or a neighbour.
+    // Can faces refused at their centre for a wall or a neighbour: fully
+    // visible ones, and ones partly under a cover.
     let mut deferred = Vec::new();
-    // Valid grasps of cans standing on a narrow side.
+    let mut covered_deferred = Vec::new();
+    // Valid grasps of cans standing on a narrow side, and at the centre of
+    // faces partly under a cover.
     let mut edge_valid = Vec::new();
+    let mut covered_valid = Vec::new();
     for &(top, i) in order.iter().take(cfg.max_candidates) {
         let s = &seg.segments[i];
         // Regions far larger than any object (floor, walls) cannot pass the size checks.
@@ -1095,7 +1241,12 @@ fn search(
         // go elsewhere on the face, tried only if no centred grasp clears.
         if matches!(check, Err(InvalidReason::BinWall | InvalidReason::Clutter)) && h.face.is_some()
         {
-            deferred.push((
+            let list = if h.covered {
+                &mut covered_deferred
+            } else {
+                &mut deferred
+            };
+            list.push((
                 i,
                 top,
                 h.camera_T_grasp,
@@ -1118,11 +1269,16 @@ fn search(
             pixel: [u, v],
         };
         outcomes[i] = RegionOutcome::Grasp(grasp);
-        if h.edge {
+        if h.edge || h.covered {
             // Only where no other grasp is valid (a tool change, or an
-            // object the primary tool cannot take).
+            // object the primary tool cannot take; an object lying on the
+            // can is lifted with it, or falls off).
             if grasp.valid {
-                edge_valid.push(grasp);
+                if h.edge {
+                    edge_valid.push(grasp);
+                } else {
+                    covered_valid.push(grasp);
+                }
             } else if invalid.len() < max_grasps {
                 invalid.push(grasp);
             }
@@ -1135,8 +1291,11 @@ fn search(
             invalid.push(grasp);
         }
     }
-    if valid.is_empty() {
-        for (i, top, pose, area, half_width_m, finger_depth_m) in deferred {
+    let mut off_centre = |faces: Vec<Deferred>, valid: &mut Vec<Grasp>| {
+        for (i, top, pose, area, half_width_m, finger_depth_m) in faces {
+            if valid.len() >= max_grasps {
+                break;
+            }
             let (Some(area), Gripper::Suction { cup_radius_m, .. }) = (area, cfg.gripper) else {
                 continue;
             };
@@ -1175,13 +1334,21 @@ fn search(
             };
             outcomes[i] = RegionOutcome::Grasp(grasp);
             valid.push(grasp);
-            if valid.len() >= max_grasps {
-                break;
-            }
         }
+    };
+    // Fully visible faces off their centre, cans on a narrow side with the
+    // second tool, then faces under a cover, at their centre and off it.
+    if valid.is_empty() {
+        off_centre(deferred, &mut valid);
     }
     if valid.is_empty() {
         valid.extend(edge_valid.into_iter().take(max_grasps));
+    }
+    if valid.is_empty() {
+        valid.extend(covered_valid.into_iter().take(max_grasps));
+    }
+    if valid.is_empty() {
+        off_centre(covered_deferred, &mut valid);
     }
     if let Some(t) = trace {
         let mut rank = vec![0; seg.segments.len()];
@@ -1512,6 +1679,125 @@ mod tests {
         assert!(local.x.abs() + cup_radius_m < h[0] && local.y.abs() + cup_radius_m < h[1]);
     }
 
+    /// A flat can whose face corner (35 × 50 mm, a fifth of the face) the
+    /// depth shows 30 mm higher, as under a box lying on it, or 32 mm lower,
+    /// as if the can lacked that corner (the floor seen there). Both fill
+    /// less than [`MIN_FACE_COVERAGE`] of their rectangle; only the covered
+    /// one is a can face, and its cup goes where the cover leaves it room.
+    /// Moves the depth of the pixels whose point, in the frame of
+    /// `local_T_camera`, passes `pick` by `dz_m` towards the camera.
+    fn shift_depth(
+        view: &mut crate::scene::View,
+        sensor: &Sensor,
+        local_T_camera: &Isometry3<f64>,
+        dz_m: f32,
+        pick: impl Fn(&Point3<f64>) -> bool,
+    ) {
+        let k = &sensor.intrinsics;
+        let w = view.depth.width;
+        for (i, d) in view.depth.data_m.iter_mut().enumerate() {
+            let (c, r) = (i as u32 % w, i as u32 / w);
+            if *d > 0.0 && pick(&(local_T_camera * k.deproject_pixel(c, r, f64::from(*d)))) {
+                *d -= dz_m;
+            }
+        }
+    }
+
+    /// The corner of a can face the tests cover: the last 35 mm of local x
+    /// and 50 mm of local y.
+    const CORNER_FROM_M: [f64; 2] = [CAN_HALF_EXTENTS_M[0] - 0.035, CAN_HALF_EXTENTS_M[1] - 0.05];
+
+    fn in_corner(p: &Point3<f64>) -> bool {
+        p.x > CORNER_FROM_M[0] && p.y > CORNER_FROM_M[1]
+    }
+
+    /// No valid grasp, and a region refused for its coverage.
+    fn assert_refused_for_coverage(ex: &Explanation) {
+        assert!(ex.grasps.iter().all(|g| !g.valid), "{:?}", ex.grasps);
+        let refused = ex.outcomes.iter().any(|o| {
+            matches!(o, RegionOutcome::Refused(Refusal::FaceCoverage { fraction })
+                if *fraction < MIN_FACE_COVERAGE)
+        });
+        assert!(refused, "{:?}", ex.outcomes);
+    }
+
+    fn can_with_corner_at(dz_m: f32) -> (Explanation, Isometry3<f64>, EstimatorConfig) {
+        let h = CAN_HALF_EXTENTS_M;
+        let objects = vec![SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(0.02, -0.03, h[2]),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5),
+            ),
+        }];
+        let (mut view, sensor, walls, cfg) = frame_for(&objects, Gripper::SUCTION);
+        let camera_T_object = view.annotations[0].camera_T_object;
+        shift_depth(&mut view, &sensor, &camera_T_object.inverse(), dz_m, |p| {
+            (p.z - h[2]).abs() < 0.003 && in_corner(p)
+        });
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        (
+            explain(&frame, &cfg, Some(ObjectClass::Can), 1),
+            camera_T_object,
+            cfg,
+        )
+    }
+
+    #[test]
+    fn a_can_face_with_a_corner_under_a_cover_is_grasped_beside_it() {
+        let h = CAN_HALF_EXTENTS_M;
+        let (ex, camera_T_object, cfg) = can_with_corner_at(0.03);
+        let g = ex.grasps.first().copied().filter(|g| g.valid);
+        let g = g.unwrap_or_else(|| panic!("{:?}", ex.outcomes));
+        assert_eq!((g.class, g.tool), (ObjectClass::Can, Tool::Suction));
+        let refs = can_references(&camera_T_object, &h);
+        let angle = refs
+            .iter()
+            .map(|r| r.rotation.angle_to(&g.camera_T_grasp.rotation))
+            .fold(f64::INFINITY, f64::min);
+        assert!(angle < 1f64.to_radians(), "{angle}");
+        // On the top face, the cup's lip clear of the covered corner.
+        let local = camera_T_object.inverse() * Point3::from(g.camera_T_grasp.translation.vector);
+        let Gripper::Suction { cup_radius_m, .. } = cfg.gripper else {
+            unreachable!()
+        };
+        assert!((local.z - h[2]).abs() < 0.002, "{local}");
+        assert!(local.x.abs() + cup_radius_m < h[0] && local.y.abs() + cup_radius_m < h[1]);
+        // The lip's circle stays off the covered corner.
+        let to_corner = Vector2::new(
+            (CORNER_FROM_M[0] - local.x).max(0.0),
+            (CORNER_FROM_M[1] - local.y).max(0.0),
+        );
+        assert!(to_corner.norm() > cup_radius_m, "{local}");
+    }
+
+    #[test]
+    fn a_can_face_missing_a_corner_without_a_cover_is_refused() {
+        let (ex, _, _) = can_with_corner_at(-0.032);
+        assert_refused_for_coverage(&ex);
+    }
+
+    /// A patch of the bin floor the size of a can face, framed by a
+    /// surface 30 mm higher that also covers one of its corners (objects
+    /// all around it): no side of it drops, so it is no can face.
+    #[test]
+    fn a_floor_patch_framed_by_objects_is_not_a_covered_can_face() {
+        let h = CAN_HALF_EXTENTS_M;
+        let (mut view, sensor, walls, cfg) = frame_for(&[], Gripper::SUCTION);
+        let world_T_patch = Isometry3::from_parts(
+            Translation3::new(0.02, -0.03, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5),
+        );
+        let patch_T_camera = world_T_patch.inverse() * view.world_T_camera;
+        shift_depth(&mut view, &sensor, &patch_T_camera, 0.03, |p| {
+            let inside = p.x.abs() < h[0] && p.y.abs() < h[1];
+            p.z.abs() < 0.003 && (!inside || in_corner(p))
+        });
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        assert_refused_for_coverage(&explain(&frame, &cfg, Some(ObjectClass::Can), 1));
+    }
+
     #[test]
     fn the_minimum_area_rectangle_ignores_a_missing_corner() {
         let (l, w, yaw) = (0.112, 0.072, 0.6f64);
@@ -1836,6 +2122,7 @@ mod tests {
                 centre: Point3::new(0.0, centre_y, 1.0),
                 normal: -Vector3::z(),
                 tol_m: 0.008,
+                plane_tol_m: 0.0015,
             };
             let span = (Vector3::y(), -0.013, 0.013, Vector3::x(), -0.057, 0.057);
             face.drops_beside(span, 0.0, 0.011)
