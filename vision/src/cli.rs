@@ -24,7 +24,8 @@ pub enum GripperArg {
     /// Two-finger parallel gripper.
     Parallel,
     /// A suction cup, and a parallel gripper beside it for cans standing on
-    /// a narrow side where the cup finds no valid grasp.
+    /// a narrow side and bottles standing on their base, where the cup
+    /// finds no valid grasp.
     SuctionParallel,
 }
 
@@ -163,7 +164,8 @@ pub enum VisionCommand {
         #[arg(long, default_value = "random")]
         mixes: validate::Mixes,
         /// Tools: suction (the seed's protocol), parallel, or suction-parallel
-        /// (a parallel gripper beside the cup for cans standing on a narrow side).
+        /// (a parallel gripper beside the cup for cans standing on a narrow
+        /// side and bottles standing on their base).
         #[arg(long, value_enum, default_value = "suction")]
         gripper: GripperArg,
         /// Print JSON instead of the table.

@@ -8,7 +8,9 @@
 //! with the reference grasp: bottle — on the central circumference in the
 //! object's XZ plane, with the inferred approach projected onto that plane
 //! and y along the object's y axis; can — the nearest of the 4 grasps on the
-//! broad faces (two faces × two directions of the long axis).
+//! broad faces (two faces × two directions of the long axis). With a
+//! parallel second tool, its grasps are measured against references of
+//! their own as well ([`reference_errors`]).
 //!
 //! Beside the seed's figures the report counts, from the ground truth, the
 //! runs in which an object of the class is exposed ([`exposed`]) and how
@@ -18,7 +20,7 @@
 
 use crate::grasp::collision::BinWalls;
 use crate::grasp::{edge_gripper, estimate, EstimatorConfig, Frame, Gripper, Tool};
-use crate::scene::objects::{ObjectClass, Shape};
+use crate::scene::objects::{BottleModel, ObjectClass, Shape};
 use crate::scene::{
     bop, generate_scene, Annotation, GeneratedScene, Preset, SceneConfig, Sensor, View,
 };
@@ -176,7 +178,9 @@ pub struct ClassReport {
     pub valid_grasps_where_exposed_pct: f64,
     /// Correctly classified grasps a parallel gripper executes: every one
     /// when it is the gripper; as the second tool, those of cans on a
-    /// narrow side, measured against [`can_edge_references`] as well.
+    /// narrow side, measured against [`can_edge_references`] as well, and
+    /// of bottles standing on their base, against
+    /// [`bottle_neck_reference`].
     #[serde(default)]
     pub parallel_grasps: usize,
 }
@@ -273,6 +277,30 @@ pub fn bottle_reference(
     pose(&(o - z * r), y.cross(&z), y, z)
 }
 
+/// The reference grasp of a parallel gripper on a bottle standing on its
+/// base: at the top of the neck on the axis (local y; the body spans
+/// `±body_length / 2`, the neck beyond `+`), approaching along the axis;
+/// the closing direction is free (the neck is round), so the reference
+/// takes the inferred grasp's, projected square to the axis.
+pub fn bottle_neck_reference(
+    camera_T_object: &Isometry3<f64>,
+    camera_T_grasp: &Isometry3<f64>,
+    bottle: &BottleModel,
+) -> Isometry3<f64> {
+    let axis = camera_T_object.rotation * Vector3::y();
+    let top =
+        camera_T_object * Point3::new(0.0, bottle.body_length_m / 2.0 + bottle.neck_length_m, 0.0);
+    let z = -axis;
+    let x_g = camera_T_grasp.rotation * Vector3::x();
+    let x = x_g - z * x_g.dot(&z);
+    let x = if x.norm() > 1e-9 {
+        x.normalize()
+    } else {
+        crate::grasp::fit::orthonormal_pair(&z).0
+    };
+    pose(&top, x, z.cross(&x), z)
+}
+
 /// The seed's 4 reference grasps of a can (broad faces ±z, long axis ±y).
 pub fn can_references(
     camera_T_object: &Isometry3<f64>,
@@ -328,7 +356,9 @@ pub fn can_edge_references(
 
 /// Error of a grasp against the nearest (in rotation) reference grasp of
 /// the object it was matched to: (position mm, rotation degrees). A bottle
-/// has one reference ([`bottle_reference`]); a can the 4 of
+/// has one reference ([`bottle_reference`]), or for a parallel grasp of
+/// the second tool, which takes only bottles standing on their base, that
+/// of [`bottle_neck_reference`]; a can the 4 of
 /// [`can_references`], and a parallel grasp of the second tool
 /// (`second_tool`: the estimator's [`EstimatorConfig::edge_gripper`] is
 /// set) also the 8 of [`can_edge_references`]: only that tool takes a can
@@ -341,6 +371,11 @@ pub fn reference_errors(
     second_tool: bool,
 ) -> (f64, f64) {
     match *shape {
+        // Only the second tool takes a bottle by its neck.
+        Shape::Bottle(b) if g.tool == Tool::Parallel && second_tool => errors(
+            &g.camera_T_grasp,
+            &bottle_neck_reference(camera_T_object, &g.camera_T_grasp, &b),
+        ),
         Shape::Bottle(b) => errors(
             &g.camera_T_grasp,
             &bottle_reference(camera_T_object, &g.camera_T_grasp, b.body_radius_m),
@@ -583,7 +618,9 @@ pub fn format_table(r: &ValidationReport) -> String {
         "tools: {}{}; parallel-gripper grasps: {} bottle, {} can\n",
         tool(&r.gripper),
         match edge_gripper(&r.gripper, r.second_tool) {
-            Some(_) => ", and a parallel gripper for cans on a narrow side",
+            Some(_) => {
+                ", and a parallel gripper for cans on a narrow side and standing bottles"
+            }
             None => "",
         },
         r.bottle.parallel_grasps,
@@ -712,32 +749,48 @@ mod tests {
         }
     }
 
-    /// Pile `index` of seed 1's validation piles, its cans' annotations, and
-    /// the estimator configured for its sensor.
+    /// Pile `index` of seed 1's validation piles, the annotations of its
+    /// objects of `class`, and the estimator configured for its sensor.
     fn seed_1_pile(
         index: usize,
         sensor: &Sensor,
+        class: ObjectClass,
     ) -> (ProtocolPile, Vec<Annotation>, EstimatorConfig) {
         let pile = ProtocolPile::generate(index, 1000, 1, sensor, Mixes::RandomShare);
-        let cans = pile
+        let of_class = pile
             .view()
             .annotations
             .iter()
-            .filter(|a| a.class == ObjectClass::Can)
+            .filter(|a| a.class == class)
             .cloned()
             .collect();
         let cfg = EstimatorConfig {
             sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
             ..EstimatorConfig::default()
         };
-        (pile, cans, cfg)
+        (pile, of_class, cfg)
     }
 
-    /// Position (mm) and rotation (°) errors of a valid can grasp `g` in
-    /// `pile`, against the object nearest it, which must be a can.
-    fn can_errors(pile: &ProtocolPile, g: &crate::grasp::Grasp, second_tool: bool) -> (f64, f64) {
+    /// The grasp of `class` the parallel second tool makes in `frame`, where
+    /// the cup alone finds none (`cfg` gains the second tool).
+    fn second_tool_grasp(
+        frame: &crate::grasp::Frame<'_>,
+        cfg: &mut EstimatorConfig,
+        class: ObjectClass,
+    ) -> crate::grasp::Grasp {
+        let one = estimate(frame, cfg, Some(class), 1);
+        assert!(one.iter().all(|g| !g.valid), "{one:?}");
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let g = estimate(frame, cfg, Some(class), 1)[0];
+        assert!(g.valid && g.tool == Tool::Parallel, "{g:?}");
+        g
+    }
+
+    /// Position (mm) and rotation (°) errors of a valid grasp `g` in
+    /// `pile`, against the object nearest it, which must be of `g`'s class.
+    fn grasp_errors(pile: &ProtocolPile, g: &crate::grasp::Grasp, second_tool: bool) -> (f64, f64) {
         let nearest = nearest_annotation(&pile.view().annotations, &g.camera_T_grasp).unwrap();
-        assert_eq!(nearest.class, ObjectClass::Can);
+        assert_eq!(nearest.class, g.class);
         let shape = &pile.scene.objects[nearest.object_index].shape;
         reference_errors(g, &nearest.camera_T_object, shape, second_tool)
     }
@@ -749,16 +802,12 @@ mod tests {
     #[test]
     fn a_generated_can_on_edge_is_grasped_by_the_second_tool_near_its_reference() {
         let sensor = Sensor::zivid().with_width(960);
-        let (pile, cans, mut cfg) = seed_1_pile(354, &sensor);
+        let (pile, cans, mut cfg) = seed_1_pile(354, &sensor, ObjectClass::Can);
         let (frame, up_camera) = (pile.frame(&sensor), pile.up_camera);
         assert_eq!(cans.len(), 1);
         assert!(tilt_deg(&cans[0], &up_camera) > 85.0 && !exposed(&cans[0], &up_camera));
-        let one = estimate(&frame, &cfg, Some(ObjectClass::Can), 1);
-        assert!(one.iter().all(|g| !g.valid), "{one:?}");
-        cfg.second_tool = Some(Gripper::PARALLEL);
-        let g = estimate(&frame, &cfg, Some(ObjectClass::Can), 1)[0];
-        assert!(g.valid && g.tool == Tool::Parallel, "{g:?}");
-        let (dp, da) = can_errors(&pile, &g, true);
+        let g = second_tool_grasp(&frame, &mut cfg, ObjectClass::Can);
+        let (dp, da) = grasp_errors(&pile, &g, true);
         assert!(dp < 2.0 && da < 1.5, "{dp} mm, {da}°");
     }
 
@@ -768,7 +817,7 @@ mod tests {
     #[test]
     fn a_generated_can_partly_under_a_cover_is_grasped_at_its_reference() {
         let sensor = Sensor::zivid().with_width(960);
-        let (pile, cans, cfg) = seed_1_pile(760, &sensor);
+        let (pile, cans, cfg) = seed_1_pile(760, &sensor, ObjectClass::Can);
         assert_eq!(cans.len(), 2);
         let up_camera = pile.up_camera;
         assert!(cans
@@ -776,8 +825,24 @@ mod tests {
             .all(|a| !exposed(a, &up_camera) && a.visible_fraction < 0.9));
         let g = estimate(&pile.frame(&sensor), &cfg, Some(ObjectClass::Can), 1)[0];
         assert!(g.valid && g.tool == Tool::Suction, "{g:?}");
-        let (dp, da) = can_errors(&pile, &g, false);
+        let (dp, da) = grasp_errors(&pile, &g, false);
         assert!(dp < 2.0 && da < 1.5, "{dp} mm, {da}°");
+    }
+
+    /// Scene 468 of seed 1's validation piles (mix50) holds one bottle,
+    /// standing on its base (axis 88° from horizontal): the cup finds no
+    /// grasp of it, the parallel second tool one at its neck, which the
+    /// protocol measures within the bottle targets.
+    #[test]
+    fn a_generated_standing_bottle_is_grasped_by_the_second_tool_at_its_neck() {
+        let sensor = Sensor::zivid().with_width(960);
+        let (pile, bottles, mut cfg) = seed_1_pile(468, &sensor, ObjectClass::Bottle);
+        assert_eq!(bottles.len(), 1);
+        assert!(tilt_deg(&bottles[0], &pile.up_camera) > 85.0);
+        let frame = pile.frame(&sensor);
+        let g = second_tool_grasp(&frame, &mut cfg, ObjectClass::Bottle);
+        let (dp, da) = grasp_errors(&pile, &g, true);
+        assert!(dp < 2.0 && da < 0.5, "{dp} mm, {da}°");
     }
 
     /// A small run of the protocol (3 scenes per preset) at Zivid-class noise:

@@ -1,6 +1,6 @@
 //! Least-squares shape fits on point sets: planes (PCA) and cylinders of known radius.
 
-use nalgebra::{Matrix3, Matrix4, Point3, SymmetricEigen, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, Point3, SymmetricEigen, Vector2, Vector3, Vector4};
 
 /// Result of [`pca`]: centroid, covariance eigenvalues (ascending) and their eigenvectors.
 pub type Pca = (Point3<f64>, [f64; 3], [Vector3<f64>; 3]);
@@ -93,6 +93,25 @@ pub(crate) fn orthonormal_pair(a: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>)
     };
     let u = a.cross(&helper).normalize();
     (u, a.cross(&u))
+}
+
+/// Centre of the circle through `points` in the least-squares sense of
+/// Kåsa's algebraic fit (`x² + y² + D x + E y + F = 0`); `None` for fewer
+/// than 3 points or points on a line.
+pub fn circle_centre(points: &[Vector2<f64>]) -> Option<Vector2<f64>> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mut ata = Matrix3::zeros();
+    let mut atb = Vector3::zeros();
+    for p in points {
+        let row = Vector3::new(p.x, p.y, 1.0);
+        ata += row * row.transpose();
+        atb += row * -(p.x * p.x + p.y * p.y);
+    }
+    let def = ata.lu().solve(&atb)?;
+    let centre = Vector2::new(-def.x / 2.0, -def.y / 2.0);
+    centre.iter().all(|c| c.is_finite()).then_some(centre)
 }
 
 /// Gauss–Newton fit of a cylinder with radius `radius_m` to surface points.
@@ -190,6 +209,28 @@ pub fn fit_cylinder(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn circle_centre_recovers_a_circle_from_an_arc() {
+        let (c, r) = (Vector2::new(0.031, -0.017), 0.032);
+        // A 200° arc, the radius off by ±0.3 mm in turn.
+        let arc: Vec<Vector2<f64>> = (0..40)
+            .map(|i| {
+                let a = -0.3 + 3.49 * i as f64 / 39.0;
+                let ri = r + if i % 2 == 0 { 3e-4 } else { -3e-4 };
+                c + Vector2::new(a.cos(), a.sin()) * ri
+            })
+            .collect();
+        let got = circle_centre(&arc).unwrap();
+        assert!((got - c).norm() < 1e-4, "{got}");
+        let line = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(1.0, 1.0),
+            Vector2::new(2.0, 2.0),
+        ];
+        assert_eq!(circle_centre(&line), None);
+        assert_eq!(circle_centre(&arc[..2]), None);
+    }
 
     #[test]
     fn cylinder_fit_recovers_a_tilted_axis_from_its_top_half() {

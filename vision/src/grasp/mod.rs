@@ -115,10 +115,12 @@ pub struct EstimatorConfig {
     /// A parallel gripper the cell carries beside a suction `gripper` (a
     /// tool changer or a dual tool, as the seed's cell has a Robotiq 2F-140
     /// beside its Schmalz cup). It is used only where `gripper` finds no
-    /// valid grasp, for a can standing on a narrow side: its top face is too
-    /// narrow for a cup, and the fingers close across the broad faces from
-    /// above ([`Tool::Parallel`] grasps). Ignored unless `gripper` is a
-    /// suction cup and this a parallel gripper.
+    /// valid grasp, for a can standing on a narrow side (its top face is
+    /// too narrow for a cup; the fingers close across the broad faces from
+    /// above) and a bottle standing on its base (the neck is narrower than
+    /// the cup; the fingers close across it from above): [`Tool::Parallel`]
+    /// grasps. Ignored unless `gripper` is a suction cup and this a
+    /// parallel gripper.
     #[serde(default)]
     pub second_tool: Option<Gripper>,
     /// Expected depth noise σ at 1 m of the sensor, metres (scales with z²).
@@ -211,7 +213,8 @@ struct Hypothesis {
     finger_depth_m: f64,
     /// For a can face: where else on it a suction cup may go.
     face: Option<FaceArea>,
-    /// A can standing on a narrow side, for [`EstimatorConfig::edge_gripper`].
+    /// For the second tool ([`EstimatorConfig::edge_gripper`]): a can
+    /// standing on a narrow side, or a bottle standing on its base.
     edge: bool,
     /// A can face partly hidden under something lying on it: grasped only
     /// where no other grasp is valid.
@@ -395,6 +398,135 @@ fn neck_evidence(
         s += 0.004;
     }
     hits
+}
+
+/// Sectors around a standing bottle's shoulder, and how many of them may
+/// hold none of it (off the optical axis the neck hides the inner part of
+/// the ring's far side, and what is left there is a few millimetres wide).
+const SHOULDER_SECTORS: usize = 12;
+/// Sectors of [`SHOULDER_SECTORS`] that may be empty.
+const MAX_EMPTY_SHOULDER_SECTORS: usize = 2;
+/// Sectors whose outermost points are the shoulder's rim.
+const RIM_SECTORS: usize = 36;
+
+/// Which of `n` equal sectors around the origin `d` lies in.
+fn sector_of(d: &Vector2<f64>, n: usize) -> usize {
+    let a = (d.y.atan2(d.x) + std::f64::consts::PI) / std::f64::consts::TAU;
+    ((a * n as f64) as usize).min(n - 1)
+}
+/// Probes on the top of a standing bottle's neck: its centre and 4 around
+/// it, [`NECK_TOP_PROBE_RADIUS_M`] out.
+const NECK_TOP_PROBES: usize = 5;
+/// Neck-top probes of [`NECK_TOP_PROBES`] that must find it.
+const MIN_NECK_TOP_HITS: usize = 4;
+/// Radius of the outer neck-top probes, metres.
+const NECK_TOP_PROBE_RADIUS_M: f64 = 0.006;
+/// How far a parallel gripper's fingers reach down a standing bottle's
+/// neck from its top, metres (the neck is 45 mm long; they stay clear of
+/// the shoulder).
+pub const NECK_FINGER_DEPTH_M: f64 = 0.025;
+
+/// A bottle standing on its base, for the parallel second tool: the region
+/// is its shoulder, a flat ring around the neck, seen whole (inner and
+/// outer radius those of the neck and the body, after the border the
+/// crease test takes, within the size tolerance, about a centre fitted to
+/// its rim; all but [`MAX_EMPTY_SHOULDER_SECTORS`] of [`SHOULDER_SECTORS`]
+/// sectors around it holding part of it), and the
+/// neck's top is where the model puts it, a neck length above the ring's
+/// plane ([`MIN_NECK_TOP_HITS`] of [`NECK_TOP_PROBES`] probes). The grasp is
+/// at the neck's top, approaching along the axis, the fingers closing
+/// across the neck [`NECK_FINGER_DEPTH_M`] down.
+fn try_standing_bottle(
+    frame: &Frame<'_>,
+    pts: &[Point3<f64>],
+    cfg: &EstimatorConfig,
+    sigma_m: f64,
+) -> Option<Hypothesis> {
+    cfg.edge_gripper()?;
+    let b = &cfg.bottle;
+    let plane_tol_m = 0.0015 + 3.0 * sigma_m;
+    let (plane, inliers) = fit::fit_plane(pts, plane_tol_m)?;
+    if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
+        return None;
+    }
+    let mut n = plane.normal;
+    if n.dot(&frame.up_camera) < 0.0 {
+        n = -n;
+    }
+    let (u, v) = fit::orthonormal_pair(&n);
+    let xy: Vec<Vector2<f64>> = inliers
+        .iter()
+        .map(|p| {
+            let d = p - plane.centroid;
+            Vector2::new(d.dot(&u), d.dot(&v))
+        })
+        .collect();
+    // The centre from the outer rim: off the optical axis the neck hides
+    // the far side of the ring's inner part, which pulls the centroid
+    // towards the camera; the rim stays in view.
+    let mut centre = Vector2::zeros();
+    for _ in 0..2 {
+        let mut rim = [None::<Vector2<f64>>; RIM_SECTORS];
+        for p in &xy {
+            let d = p - centre;
+            let s = sector_of(&d, RIM_SECTORS);
+            if rim[s].is_none_or(|q: Vector2<f64>| (q - centre).norm() < d.norm()) {
+                rim[s] = Some(*p);
+            }
+        }
+        let rim: Vec<Vector2<f64>> = rim.iter().flatten().copied().collect();
+        centre = fit::circle_centre(&rim)?;
+    }
+    let c = plane.centroid + u * centre.x + v * centre.y;
+    let erosion_m = 2.0 * segment::BORDER_EROSION_PX * c.z / frame.intrinsics.fx;
+    let (mut r_min, mut r_max) = (f64::INFINITY, 0.0f64);
+    let mut sectors = [false; SHOULDER_SECTORS];
+    for p in &xy {
+        let d = p - centre;
+        r_min = r_min.min(d.norm());
+        r_max = r_max.max(d.norm());
+        sectors[sector_of(&d, SHOULDER_SECTORS)] = true;
+    }
+    let tol = cfg.size_tolerance_m;
+    let ring = (r_max + erosion_m / 2.0 - b.body_radius_m).abs() <= tol
+        && (r_min - erosion_m / 2.0 - b.neck_radius_m).abs() <= tol
+        && sectors.iter().filter(|s| **s).count() + MAX_EMPTY_SHOULDER_SECTORS >= SHOULDER_SECTORS;
+    if !ring {
+        return None;
+    }
+    let top = c + n * b.neck_length_m;
+    let k = frame.intrinsics;
+    let hits = (0..NECK_TOP_PROBES)
+        .filter(|&i| {
+            let q = if i == 0 {
+                top
+            } else {
+                let a = std::f64::consts::TAU * i as f64 / (NECK_TOP_PROBES - 1) as f64;
+                top + (u * a.cos() + v * a.sin()) * NECK_TOP_PROBE_RADIUS_M
+            };
+            let Some((col, row)) = k.pixel_of(&q) else {
+                return false;
+            };
+            let d = f64::from(frame.depth.at(col, row));
+            d > 0.0 && (k.deproject_pixel(col, row, d) - q).norm() < plane_tol_m + 0.003
+        })
+        .count();
+    if hits < MIN_NECK_TOP_HITS {
+        return None;
+    }
+    let z = -n;
+    // The fingers close along the image x axis as seen on the ring's plane.
+    let y = (Vector3::x() - n * n.x).normalize();
+    let x = y.cross(&z);
+    Some(Hypothesis {
+        class: ObjectClass::Bottle,
+        camera_T_grasp: frame_from_axes(&top, x, y, z),
+        half_width_m: b.neck_radius_m,
+        finger_depth_m: NECK_FINGER_DEPTH_M,
+        face: None,
+        edge: true,
+        covered: false,
+    })
 }
 
 fn try_bottle(
@@ -618,9 +750,10 @@ impl FaceSpans<'_, '_> {
     }
 
     /// Whether the surface drops beyond at least
-    /// [`MIN_COVERED_FACE_DROP_FRACTION`] of [`COVER_PROBES`] probes along
-    /// each of the 4 sides of the model face (centred at `mid` on each
-    /// axis, `half` along it), [`MODEL_FACE_GAP_M`] beyond them.
+    /// [`MIN_COVERED_FACE_DROP_FRACTION`] of the probes around the model
+    /// face (centred at `mid` on each axis, `half` along it),
+    /// [`COVER_PROBES`] along each of its 4 sides, [`MODEL_FACE_GAP_M`]
+    /// beyond them, counted over the 4 sides together.
     fn drops_around(
         &self,
         long: (Vector3<f64>, f64, f64),
@@ -1051,7 +1184,8 @@ pub enum RegionOutcome {
     /// No hypothesis of a wanted class.
     Refused(Refusal),
     /// A hypothesis, with the approach check's verdict in `valid`/`reason`
-    /// (a second tool's, for a can on a narrow side, is returned only when
+    /// (a second tool's, for a can on a narrow side or a standing bottle,
+    /// and one on a can face partly under a cover, are returned only when
     /// no other grasp is valid, but recorded here either way).
     Grasp(Grasp),
 }
@@ -1180,6 +1314,7 @@ fn search(
     // faces partly under a cover.
     let mut edge_valid = Vec::new();
     let mut covered_valid = Vec::new();
+    let mut covered_invalid = Vec::new();
     for &(top, i) in order.iter().take(cfg.max_candidates) {
         let s = &seg.segments[i];
         // Regions far larger than any object (floor, walls) cannot pass the size checks.
@@ -1207,7 +1342,8 @@ fn search(
         };
         let hyp = match hyp {
             Ok(h) => Ok(h),
-            Err(_) if want(ObjectClass::Bottle) => try_bottle(frame, &pts, cfg, sigma_m),
+            Err(_) if want(ObjectClass::Bottle) => try_bottle(frame, &pts, cfg, sigma_m)
+                .or_else(|r| try_standing_bottle(frame, &pts, cfg, sigma_m).ok_or(r)),
             Err(r) => Err(r),
         };
         let h = match hyp {
@@ -1273,14 +1409,13 @@ fn search(
             // Only where no other grasp is valid (a tool change, or an
             // object the primary tool cannot take; an object lying on the
             // can is lifted with it, or falls off).
-            if grasp.valid {
-                if h.edge {
-                    edge_valid.push(grasp);
-                } else {
-                    covered_valid.push(grasp);
-                }
-            } else if invalid.len() < max_grasps {
-                invalid.push(grasp);
+            // A covered face's refusal is reported after every other one.
+            match (grasp.valid, h.edge) {
+                (true, true) => edge_valid.push(grasp),
+                (true, false) => covered_valid.push(grasp),
+                (false, true) if invalid.len() < max_grasps => invalid.push(grasp),
+                (false, false) => covered_invalid.push(grasp),
+                (false, true) => {}
             }
         } else if grasp.valid {
             valid.push(grasp);
@@ -1293,9 +1428,6 @@ fn search(
     }
     let mut off_centre = |faces: Vec<Deferred>, valid: &mut Vec<Grasp>| {
         for (i, top, pose, area, half_width_m, finger_depth_m) in faces {
-            if valid.len() >= max_grasps {
-                break;
-            }
             let (Some(area), Gripper::Suction { cup_radius_m, .. }) = (area, cfg.gripper) else {
                 continue;
             };
@@ -1334,6 +1466,9 @@ fn search(
             };
             outcomes[i] = RegionOutcome::Grasp(grasp);
             valid.push(grasp);
+            if valid.len() >= max_grasps {
+                break;
+            }
         }
     };
     // Fully visible faces off their centre, cans on a narrow side with the
@@ -1358,6 +1493,8 @@ fn search(
         *t = Some((seg, outcomes, rank));
     }
     if valid.is_empty() {
+        let room = max_grasps.saturating_sub(invalid.len());
+        invalid.extend(covered_invalid.into_iter().take(room));
         invalid
     } else {
         valid
@@ -1711,14 +1848,39 @@ mod tests {
         p.x > CORNER_FROM_M[0] && p.y > CORNER_FROM_M[1]
     }
 
-    /// No valid grasp, and a region refused for its coverage.
-    fn assert_refused_for_coverage(ex: &Explanation) {
-        assert!(ex.grasps.iter().all(|g| !g.valid), "{:?}", ex.grasps);
-        let refused = ex.outcomes.iter().any(|o| {
-            matches!(o, RegionOutcome::Refused(Refusal::FaceCoverage { fraction })
-                if *fraction < MIN_FACE_COVERAGE)
+    /// Renders `objects`, the first a can lying flat, with the depth of its
+    /// top face beyond `corner_from_m` (local x and y) moved by `dz_m`
+    /// towards the camera; returns the can's pose in the camera frame too.
+    fn with_corner_shifted(
+        objects: &[SceneObject],
+        corner_from_m: [f64; 2],
+        dz_m: f32,
+    ) -> (
+        crate::scene::View,
+        Sensor,
+        Option<BinWalls>,
+        EstimatorConfig,
+        Isometry3<f64>,
+    ) {
+        let h = CAN_HALF_EXTENTS_M;
+        let (mut view, sensor, walls, cfg) = frame_for(objects, Gripper::SUCTION);
+        let camera_T_object = view.annotations[0].camera_T_object;
+        shift_depth(&mut view, &sensor, &camera_T_object.inverse(), dz_m, |p| {
+            (p.z - h[2]).abs() < 0.003 && p.x > corner_from_m[0] && p.y > corner_from_m[1]
         });
-        assert!(refused, "{:?}", ex.outcomes);
+        (view, sensor, walls, cfg, camera_T_object)
+    }
+
+    /// No valid grasp, and the region seen at `point_camera` refused for
+    /// its coverage.
+    fn assert_refused_for_coverage(ex: &Explanation, point_camera: &Point3<f64>) {
+        assert!(ex.grasps.iter().all(|g| !g.valid), "{:?}", ex.grasps);
+        let o = outcome_at(ex, &Sensor::zivid().with_width(960), point_camera);
+        assert!(
+            matches!(o, RegionOutcome::Refused(Refusal::FaceCoverage { fraction })
+                if fraction < MIN_FACE_COVERAGE),
+            "{o:?}"
+        );
     }
 
     fn can_with_corner_at(dz_m: f32) -> (Explanation, Isometry3<f64>, EstimatorConfig) {
@@ -1731,17 +1893,133 @@ mod tests {
                 UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5),
             ),
         }];
-        let (mut view, sensor, walls, cfg) = frame_for(&objects, Gripper::SUCTION);
-        let camera_T_object = view.annotations[0].camera_T_object;
-        shift_depth(&mut view, &sensor, &camera_T_object.inverse(), dz_m, |p| {
-            (p.z - h[2]).abs() < 0.003 && in_corner(p)
-        });
+        let (view, sensor, walls, cfg, camera_T_object) =
+            with_corner_shifted(&objects, CORNER_FROM_M, dz_m);
         let frame = frame_of(&view, &sensor, walls.as_ref(), None);
         (
             explain(&frame, &cfg, Some(ObjectClass::Can), 1),
             camera_T_object,
             cfg,
         )
+    }
+
+    /// A flat can held 80 mm above the floor at (`x`, `y`), above anything
+    /// else in the ranking tests' frames.
+    fn can_held_above(x: f64, y: f64) -> SceneObject {
+        let h = CAN_HALF_EXTENTS_M;
+        SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(x, y, h[2] + 0.08),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5),
+            ),
+        }
+    }
+
+    /// A corner (35 × 38 mm, 14 % of the face) whose nearest point is 22.6 mm
+    /// from the face centre: the cup's tool clears it at the centre.
+    const SMALL_CORNER_FROM_M: [f64; 2] = [0.005, 0.022];
+
+    /// What became of the region seen at `point_camera`.
+    fn outcome_at(ex: &Explanation, sensor: &Sensor, point_camera: &Point3<f64>) -> RegionOutcome {
+        let (c, r) = sensor.intrinsics.pixel_of(point_camera).unwrap();
+        let label = ex.segmentation.labels[(r * sensor.intrinsics.width + c) as usize];
+        assert_ne!(label, segment::NO_SEGMENT, "{point_camera}");
+        ex.outcomes[label as usize]
+    }
+
+    /// What became of the region under the centre of the can at
+    /// `camera_T_object`'s top face.
+    fn outcome_at_face_centre(
+        ex: &Explanation,
+        sensor: &Sensor,
+        camera_T_object: &Isometry3<f64>,
+    ) -> RegionOutcome {
+        let h = CAN_HALF_EXTENTS_M;
+        outcome_at(ex, sensor, &(camera_T_object * Point3::new(0.0, 0.0, h[2])))
+    }
+
+    #[test]
+    fn a_can_under_a_cover_is_grasped_only_where_no_other_grasp_is_valid() {
+        let h = CAN_HALF_EXTENTS_M;
+        let free = SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(-0.15, 0.08, h[2]),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -0.3),
+            ),
+        };
+        // The covered can, higher, has a valid grasp at its centre; the
+        // other can's is returned.
+        let explain_beside_covered = |other: SceneObject, second_tool: Option<Gripper>| {
+            let objects = [can_held_above(0.1, -0.05), other];
+            let (view, sensor, walls, mut cfg, covered_T) =
+                with_corner_shifted(&objects, SMALL_CORNER_FROM_M, 0.03);
+            cfg.second_tool = second_tool;
+            let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+            let ex = explain(&frame, &cfg, Some(ObjectClass::Can), 1);
+            let covered = outcome_at_face_centre(&ex, &sensor, &covered_T);
+            assert!(
+                matches!(covered, RegionOutcome::Grasp(g) if g.valid),
+                "{covered:?}"
+            );
+            (ex, view)
+        };
+        let (ex, view) = explain_beside_covered(free, None);
+        let g = ex.grasps[0];
+        let free_T = view.annotations[1].camera_T_object;
+        let local = free_T.inverse() * Point3::from(g.camera_T_grasp.translation.vector);
+        assert!(
+            g.valid && (local - Point3::new(0.0, 0.0, h[2])).norm() < 0.002,
+            "{g:?}"
+        );
+
+        // With the second tool, a can on a narrow side goes first too.
+        let on_edge = can_on_edge(-0.15, 0.08, 0.3, false);
+        let (ex, _) = explain_beside_covered(on_edge, Some(Gripper::PARALLEL));
+        assert!(
+            ex.grasps[0].valid && ex.grasps[0].tool == Tool::Parallel,
+            "{:?}",
+            ex.grasps
+        );
+    }
+
+    #[test]
+    fn a_free_can_off_its_centre_goes_before_a_can_under_a_cover() {
+        let h = CAN_HALF_EXTENTS_M;
+        // The can of `a_can_facing_a_wall_is_grasped_off_centre_on_its_face`.
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -30f64.to_radians());
+        let centre = Point3::new(0.0, 0.10, 0.07) - tilt * Vector3::z() * h[2];
+        let at_wall = SceneObject {
+            class: ObjectClass::Can,
+            shape: Shape::Cuboid { half_extents_m: h },
+            world_T_object: Isometry3::from_parts(Translation3::from(centre.coords), tilt),
+        };
+        // Covered where the tool would go at its centre: it needs an
+        // off-centre cup too.
+        let objects = [can_held_above(-0.12, -0.08), at_wall];
+        let (view, sensor, walls, cfg, covered_T) =
+            with_corner_shifted(&objects, CORNER_FROM_M, 0.03);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let ex = explain(&frame, &cfg, Some(ObjectClass::Can), 1);
+        let covered = outcome_at_face_centre(&ex, &sensor, &covered_T);
+        assert!(
+            matches!(covered, RegionOutcome::Grasp(g) if !g.valid && g.reason == Some(InvalidReason::Clutter)),
+            "{covered:?}"
+        );
+        let g = ex.grasps[0];
+        let wall_T = view.annotations[1].camera_T_object;
+        let local = wall_T.inverse() * Point3::from(g.camera_T_grasp.translation.vector);
+        assert!(g.valid && (local.z - h[2]).abs() < 0.002, "{g:?} {local}");
+        // Without the can at the wall the covered one is grasped, off its centre.
+        let (view, sensor, walls, cfg, covered_T) =
+            with_corner_shifted(&objects[..1], CORNER_FROM_M, 0.03);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let g = estimate(&frame, &cfg, Some(ObjectClass::Can), 1)[0];
+        let local = covered_T.inverse() * Point3::from(g.camera_T_grasp.translation.vector);
+        assert!(g.valid && (local.z - h[2]).abs() < 0.002 && local.coords.xy().norm() > 0.004);
     }
 
     #[test]
@@ -1774,8 +2052,9 @@ mod tests {
 
     #[test]
     fn a_can_face_missing_a_corner_without_a_cover_is_refused() {
-        let (ex, _, _) = can_with_corner_at(-0.032);
-        assert_refused_for_coverage(&ex);
+        let (ex, camera_T_object, _) = can_with_corner_at(-0.032);
+        let h = CAN_HALF_EXTENTS_M;
+        assert_refused_for_coverage(&ex, &(camera_T_object * Point3::new(0.0, 0.0, h[2])));
     }
 
     /// A patch of the bin floor the size of a can face, framed by a
@@ -1795,7 +2074,67 @@ mod tests {
             p.z.abs() < 0.003 && (!inside || in_corner(p))
         });
         let frame = frame_of(&view, &sensor, walls.as_ref(), None);
-        assert_refused_for_coverage(&explain(&frame, &cfg, Some(ObjectClass::Can), 1));
+        let centre = view.world_T_camera.inverse() * world_T_patch * Point3::origin();
+        assert_refused_for_coverage(&explain(&frame, &cfg, Some(ObjectClass::Can), 1), &centre);
+    }
+
+    /// A bottle standing on its base (axis vertical) at `x_m`, yawed by `yaw_rad`.
+    fn standing_bottle(x_m: f64, yaw_rad: f64) -> SceneObject {
+        let b = BottleModel::HALF_LITRE;
+        SceneObject {
+            class: ObjectClass::Bottle,
+            shape: Shape::Bottle(b),
+            world_T_object: Isometry3::from_parts(
+                Translation3::new(x_m, 0.03, b.body_length_m / 2.0),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_rad)
+                    * UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+            ),
+        }
+    }
+
+    #[test]
+    fn a_standing_bottle_is_grasped_by_the_second_tool_at_its_neck() {
+        let b = BottleModel::HALF_LITRE;
+        for (x_m, yaw_rad) in [(-0.1, 0.0), (0.12, 0.8)] {
+            let objects = [standing_bottle(x_m, yaw_rad)];
+            let (view, sensor, walls, mut cfg) = frame_for(&objects, Gripper::SUCTION);
+            let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+            // The cup finds nothing on it: the neck is narrower than the cup,
+            // the body's side is vertical.
+            let one = estimate(&frame, &cfg, Some(ObjectClass::Bottle), 1);
+            assert!(one.iter().all(|g| !g.valid), "{one:?}");
+            cfg.second_tool = Some(Gripper::PARALLEL);
+            let ex = explain(&frame, &cfg, Some(ObjectClass::Bottle), 1);
+            let g = ex.grasps[0];
+            assert!(g.valid && g.tool == Tool::Parallel, "{:?}", ex.outcomes);
+            assert_eq!(g.class, ObjectClass::Bottle);
+            assert!((g.opening_width_m.unwrap() - (2.0 * b.neck_radius_m + 0.01)).abs() < 1e-9);
+            let truth = view.annotations[0].camera_T_object;
+            let r = crate::validate::bottle_neck_reference(&truth, &g.camera_T_grasp, &b);
+            let dp = (r.translation.vector - g.camera_T_grasp.translation.vector).norm();
+            let da = r.rotation.angle_to(&g.camera_T_grasp.rotation);
+            assert!(dp < 0.002 && da < 1f64.to_radians(), "{dp} m, {da} rad");
+            // The approach runs down the axis.
+            let approach = g.camera_T_grasp.rotation * Vector3::z();
+            assert!(approach.dot(&-(truth.rotation * Vector3::y())) > 0.9998);
+        }
+    }
+
+    /// With the second tool, a lying bottle is still the cup's.
+    #[test]
+    fn a_lying_bottle_is_not_taken_for_a_standing_one() {
+        let objects = lone_objects();
+        let (view, sensor, walls, mut cfg) = frame_for(&objects, Gripper::SUCTION);
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        let grasps = estimate(&frame, &cfg, Some(ObjectClass::Bottle), 1);
+        assert!(
+            grasps[0].valid && grasps[0].tool == Tool::Suction,
+            "{grasps:?}"
+        );
     }
 
     #[test]
