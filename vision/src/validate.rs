@@ -10,7 +10,8 @@
 //! and y along the object's y axis; can — the nearest of the 4 grasps on the
 //! broad faces (two faces × two directions of the long axis). With a
 //! parallel second tool, its grasps are measured against references of
-//! their own as well ([`reference_errors`]).
+//! their own as well ([`reference_errors`]), and a neck grasp is matched by
+//! the bottles' neck tops ([`matched_annotation`]).
 //!
 //! Beside the seed's figures the report counts, from the ground truth, the
 //! runs in which an object of the class is exposed ([`exposed`]) and how
@@ -301,6 +302,33 @@ pub fn bottle_neck_reference(
     pose(&top, x, z.cross(&x), z)
 }
 
+/// The object a grasp is matched to: the seed's heuristic, the ground-truth
+/// object whose origin is nearest to the grasp's position
+/// ([`nearest_annotation`]); for a neck grasp of the second tool
+/// (`second_tool`, a parallel grasp of a bottle), a bottle's neck top
+/// stands in for its origin, since the grasp is there, 120 mm from it.
+/// `objects` are the scene's, which the annotations index.
+pub fn matched_annotation<'a>(
+    annotations: &'a [Annotation],
+    objects: &[crate::scene::SceneObject],
+    g: &crate::grasp::Grasp,
+    second_tool: bool,
+) -> Option<&'a Annotation> {
+    if !(second_tool && g.tool == Tool::Parallel && g.class == ObjectClass::Bottle) {
+        return nearest_annotation(annotations, &g.camera_T_grasp);
+    }
+    let gp = Point3::from(g.camera_T_grasp.translation.vector);
+    let point = |a: &Annotation| match objects[a.object_index].shape {
+        Shape::Bottle(b) => {
+            a.camera_T_object * Point3::new(0.0, b.body_length_m / 2.0 + b.neck_length_m, 0.0)
+        }
+        _ => Point3::from(a.camera_T_object.translation.vector),
+    };
+    annotations
+        .iter()
+        .min_by(|a, b| (point(a) - gp).norm().total_cmp(&(point(b) - gp).norm()))
+}
+
 /// The seed's 4 reference grasps of a can (broad faces ±z, long axis ±y).
 pub fn can_references(
     camera_T_object: &Isometry3<f64>,
@@ -462,8 +490,10 @@ pub fn run(
         let pile = ProtocolPile::generate(i, scenes, seed, sensor, mixes);
         let (scene, view, up_camera) = (&pile.scene, pile.view(), pile.up_camera);
         let frame = pile.frame(sensor);
-        let nearest_to =
-            |g: &crate::grasp::Grasp| nearest_annotation(&view.annotations, &g.camera_T_grasp);
+        let second_tool = cfg.edge_gripper().is_some();
+        let nearest_to = |g: &crate::grasp::Grasp| {
+            matched_annotation(&view.annotations, &scene.objects, g, second_tool)
+        };
         if !scene.objects.is_empty() {
             any_scenes += 1;
             if let Some(g) = estimate(&frame, cfg, None, 1).first().filter(|g| g.valid) {
@@ -496,7 +526,7 @@ pub fn run(
                 g,
                 &nearest.camera_T_object,
                 &scene.objects[nearest.object_index].shape,
-                cfg.edge_gripper().is_some(),
+                second_tool,
             );
             pos[ci].push(dp);
             rot[ci].push(da);
@@ -789,7 +819,9 @@ mod tests {
     /// Position (mm) and rotation (°) errors of a valid grasp `g` in
     /// `pile`, against the object nearest it, which must be of `g`'s class.
     fn grasp_errors(pile: &ProtocolPile, g: &crate::grasp::Grasp, second_tool: bool) -> (f64, f64) {
-        let nearest = nearest_annotation(&pile.view().annotations, &g.camera_T_grasp).unwrap();
+        let view = pile.view();
+        let nearest =
+            matched_annotation(&view.annotations, &pile.scene.objects, g, second_tool).unwrap();
         assert_eq!(nearest.class, g.class);
         let shape = &pile.scene.objects[nearest.object_index].shape;
         reference_errors(g, &nearest.camera_T_object, shape, second_tool)
@@ -843,6 +875,55 @@ mod tests {
         let g = second_tool_grasp(&frame, &mut cfg, ObjectClass::Bottle);
         let (dp, da) = grasp_errors(&pile, &g, true);
         assert!(dp < 2.0 && da < 0.5, "{dp} mm, {da}°");
+    }
+
+    /// Scene 869 of seed 3's full piles (100 objects) shows the flat base of
+    /// a bottle standing on its neck, a disc that a cover on one side and a
+    /// free edge on the other placed as a can face whose far end lies under
+    /// the cover; the model face's corners lie over the drop beside the
+    /// disc, so it is no can face, and the can grasp is on a can.
+    #[test]
+    fn a_bottles_round_base_is_not_placed_as_a_covered_can_face() {
+        let sensor = Sensor::zivid().with_width(960);
+        let pile = ProtocolPile::generate(869, 1000, 3, &sensor, Mixes::FullPiles);
+        let cfg = EstimatorConfig {
+            sigma_at_1m_m: sensor.noise.sigma_at_1m_m,
+            ..EstimatorConfig::default()
+        };
+        let ex = crate::grasp::explain(&pile.frame(&sensor), &cfg, Some(ObjectClass::Can), 1);
+        let view = pile.view();
+        for g in ex.grasps.iter().filter(|g| g.valid) {
+            let nearest = matched_annotation(&view.annotations, &pile.scene.objects, g, false);
+            assert_eq!(nearest.unwrap().class, ObjectClass::Can, "{g:?}");
+        }
+        // No can hypothesis on any bottle's base seen.
+        let k = &sensor.intrinsics;
+        let mut bases_seen = 0;
+        for a in view
+            .annotations
+            .iter()
+            .filter(|a| a.class == ObjectClass::Bottle)
+        {
+            let Shape::Bottle(b) = pile.scene.objects[a.object_index].shape else {
+                unreachable!()
+            };
+            let base = a.camera_T_object * Point3::new(0.0, -b.body_length_m / 2.0, 0.0);
+            let Some((c, r)) = k.pixel_of(&base) else {
+                continue;
+            };
+            let label = ex.segmentation.labels[(r * k.width + c) as usize];
+            let depth_m = f64::from(view.depth.at(c, r));
+            if label == crate::grasp::segment::NO_SEGMENT || (depth_m - base.z).abs() > 0.002 {
+                continue;
+            }
+            bases_seen += 1;
+            let o = ex.outcomes[label as usize];
+            assert!(
+                !matches!(o, crate::grasp::RegionOutcome::Grasp(g) if g.class == ObjectClass::Can),
+                "{o:?}"
+            );
+        }
+        assert!(bases_seen >= 1);
     }
 
     /// A small run of the protocol (3 scenes per preset) at Zivid-class noise:

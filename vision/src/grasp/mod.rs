@@ -14,7 +14,9 @@
 //! axis towards the neck and x is the parallel gripper's closing direction;
 //! for cans y runs along the long side of the face grasped (for a can
 //! standing on a narrow side, grasped by a parallel second tool, x closes
-//! across the broad faces).
+//! across the broad faces). A bottle standing on its base, grasped by the
+//! neck with the second tool, is approached along its axis, x closing
+//! along the image x axis as seen on its shoulder's plane.
 
 pub mod collision;
 pub mod detections;
@@ -516,8 +518,8 @@ fn try_standing_bottle(
     }
     let z = -n;
     // The fingers close along the image x axis as seen on the ring's plane.
-    let y = (Vector3::x() - n * n.x).normalize();
-    let x = y.cross(&z);
+    let x = (Vector3::x() - n * n.x).normalize();
+    let y = z.cross(&x);
     Some(Hypothesis {
         class: ObjectClass::Bottle,
         camera_T_grasp: frame_from_axes(&top, x, y, z),
@@ -690,6 +692,12 @@ struct ModelFaceSamples {
 }
 
 impl ModelFaceSamples {
+    /// Whether every sample but [`MAX_HIDDEN_FACE_STRAY_FRACTION`] finds the
+    /// face plane or a cover above it.
+    fn nothing_below(&self) -> bool {
+        self.stray as f64 <= MAX_HIDDEN_FACE_STRAY_FRACTION * self.total.max(1) as f64
+    }
+
     /// Whether the face is one face partly hidden under a cover: at least
     /// [`MIN_HIDDEN_FACE_ON_FRACTION`] of the samples on its plane, the
     /// others hidden under something above it, but for at most
@@ -697,9 +705,8 @@ impl ModelFaceSamples {
     /// placed where the can is not, has samples where the surface is below
     /// the plane.
     fn hidden_under_cover(&self) -> bool {
-        let n = self.total.max(1) as f64;
-        self.on as f64 >= MIN_HIDDEN_FACE_ON_FRACTION * n
-            && self.stray as f64 <= MAX_HIDDEN_FACE_STRAY_FRACTION * n
+        self.on as f64 >= MIN_HIDDEN_FACE_ON_FRACTION * self.total.max(1) as f64
+            && self.nothing_below()
             && self.on + self.above + self.stray == self.total
     }
 }
@@ -1070,10 +1077,21 @@ fn try_can(
     // shorter than it is wide); the first assignment that explains both
     // spans wins.
     let assignments = [(e1_span, e2_span), (e2_span, e1_span)];
+    // A face placed from a free edge, its other end under a cover, must
+    // show the whole model face there: on the plane or under the cover,
+    // nothing below it (a bottle's round base, placed so, leaves the model
+    // face's corners over the drop beside it).
     let broad = assignments.into_iter().find_map(|(l, s)| {
         let lm = face.axis_centre(l, 2.0 * h[1])?;
         let sm = face.axis_centre(s, 2.0 * h[0])?;
-        Some((l.0, lm, s.0, sm, false))
+        let whole =
+            face.full_centre(l, 2.0 * h[1]).is_some() && face.full_centre(s, 2.0 * h[0]).is_some();
+        let p = c + l.0 * lm + s.0 * sm;
+        (whole
+            || face
+                .model_face_samples(&p, &l.0, h[1], &s.0, h[0])
+                .nothing_below())
+        .then_some((l.0, lm, s.0, sm, false))
     });
     // Not a broad face: with a parallel second tool, the narrow face on
     // top of a can standing on its side (120 × 32 mm) or end (80 × 32 mm),
@@ -2117,10 +2135,93 @@ mod tests {
             let dp = (r.translation.vector - g.camera_T_grasp.translation.vector).norm();
             let da = r.rotation.angle_to(&g.camera_T_grasp.rotation);
             assert!(dp < 0.002 && da < 1f64.to_radians(), "{dp} m, {da} rad");
-            // The approach runs down the axis.
+            // The approach runs down the axis, the fingers close along the
+            // image x axis.
             let approach = g.camera_T_grasp.rotation * Vector3::z();
             assert!(approach.dot(&-(truth.rotation * Vector3::y())) > 0.9998);
+            let closing = g.camera_T_grasp.rotation * Vector3::x();
+            assert!(closing.x.abs() > 0.999, "{closing}");
         }
+    }
+
+    /// Parallel-gripper bottle hypotheses in an explanation (neck grasps).
+    fn neck_hypotheses(ex: &Explanation) -> usize {
+        ex.outcomes
+            .iter()
+            .filter(|o| {
+                matches!(o, RegionOutcome::Grasp(g)
+                    if g.class == ObjectClass::Bottle && g.tool == Tool::Parallel)
+            })
+            .count()
+    }
+
+    /// A standing bottle at (-0.1, 0.03) rendered with the second tool, the
+    /// depth of its points that pass `pick` (bottle frame) moved by `dz_m`
+    /// towards the camera; `upside_down` stands it on its neck's top.
+    fn standing_bottle_shifted(
+        upside_down: bool,
+        dz_m: f32,
+        pick: impl Fn(&Point3<f64>) -> bool,
+    ) -> Explanation {
+        standing_shifted(standing_bottle(-0.1, 0.0), upside_down, dz_m, pick)
+    }
+
+    /// [`standing_bottle_shifted`] for any standing `bottle`.
+    fn standing_shifted(
+        mut bottle: SceneObject,
+        upside_down: bool,
+        dz_m: f32,
+        pick: impl Fn(&Point3<f64>) -> bool,
+    ) -> Explanation {
+        if upside_down {
+            let b = BottleModel::HALF_LITRE;
+            bottle.world_T_object = Isometry3::from_parts(
+                Translation3::new(-0.1, 0.03, b.body_length_m / 2.0 + b.neck_length_m),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2),
+            );
+        }
+        let (mut view, sensor, walls, mut cfg) = frame_for(&[bottle], Gripper::SUCTION);
+        cfg.second_tool = Some(Gripper::PARALLEL);
+        let object_T_camera = view.annotations[0].camera_T_object.inverse();
+        shift_depth(&mut view, &sensor, &object_T_camera, dz_m, pick);
+        let frame = frame_of(&view, &sensor, walls.as_ref(), None);
+        explain(&frame, &cfg, Some(ObjectClass::Bottle), 1)
+    }
+
+    #[test]
+    fn a_standing_shape_unlike_the_models_bottle_is_not_grasped_by_its_neck() {
+        let b = BottleModel::HALF_LITRE;
+        let (shoulder_y, top_y) = (
+            b.body_length_m / 2.0,
+            b.body_length_m / 2.0 + b.neck_length_m,
+        );
+        let radial = |p: &Point3<f64>| p.x.hypot(p.z);
+        // Unchanged, it is grasped (the cases below differ in one respect).
+        let ex = standing_bottle_shifted(false, 0.0, |_| false);
+        assert_eq!(neck_hypotheses(&ex), 1, "{:?}", ex.outcomes);
+        // The neck's top 10 mm lower than the model's.
+        let ex = standing_bottle_shifted(false, -0.01, |p| {
+            (p.y - top_y).abs() < 0.001 && radial(p) < b.neck_radius_m
+        });
+        assert_eq!(neck_hypotheses(&ex), 0, "{:?}", ex.outcomes);
+        // A quarter of the shoulder ring 20 mm higher, as under something
+        // lying on it: 3 of 12 sectors empty.
+        let ex = standing_bottle_shifted(false, 0.02, |p| {
+            (p.y - shoulder_y).abs() < 0.001 && p.x > 0.0 && p.z > 0.0
+        });
+        assert_eq!(neck_hypotheses(&ex), 0, "{:?}", ex.outcomes);
+        // Upside down: its flat base, a disc of the body's radius, on top.
+        let ex = standing_bottle_shifted(true, 0.0, |_| false);
+        assert_eq!(neck_hypotheses(&ex), 0, "{:?}", ex.outcomes);
+        assert!(ex.grasps.iter().all(|g| !g.valid), "{:?}", ex.grasps);
+        // A wider bottle, the same neck: the ring's outer radius is 45 mm.
+        let mut wide = standing_bottle(-0.1, 0.0);
+        wide.shape = Shape::Bottle(BottleModel {
+            body_radius_m: 0.045,
+            ..b
+        });
+        let ex = standing_shifted(wide, false, 0.0, |_| false);
+        assert_eq!(neck_hypotheses(&ex), 0, "{:?}", ex.outcomes);
     }
 
     /// With the second tool, a lying bottle is still the cup's.
@@ -2130,11 +2231,13 @@ mod tests {
         let (view, sensor, walls, mut cfg) = frame_for(&objects, Gripper::SUCTION);
         cfg.second_tool = Some(Gripper::PARALLEL);
         let frame = frame_of(&view, &sensor, walls.as_ref(), None);
-        let grasps = estimate(&frame, &cfg, Some(ObjectClass::Bottle), 1);
+        let ex = explain(&frame, &cfg, Some(ObjectClass::Bottle), 1);
         assert!(
-            grasps[0].valid && grasps[0].tool == Tool::Suction,
-            "{grasps:?}"
+            ex.grasps[0].valid && ex.grasps[0].tool == Tool::Suction,
+            "{:?}",
+            ex.grasps
         );
+        assert_eq!(neck_hypotheses(&ex), 0, "{:?}", ex.outcomes);
     }
 
     #[test]
