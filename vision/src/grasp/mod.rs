@@ -428,6 +428,33 @@ const NECK_TOP_PROBE_RADIUS_M: f64 = 0.006;
 /// the shoulder).
 pub const NECK_FINGER_DEPTH_M: f64 = 0.025;
 
+/// Distance from a fitted plane within which a point lies on it, metres,
+/// at depth noise `sigma_m`.
+fn plane_tolerance_m(sigma_m: f64) -> f64 {
+    0.0015 + 3.0 * sigma_m
+}
+
+/// A flat region: the plane through `pts` (robust refit), its inliers and
+/// its normal turned up, when the fit is tight (RMS below 0.5 mm + 1.5 σ)
+/// and holds at least half the points (a side face merged into the region
+/// is shed by the inlier band).
+fn flat_region(
+    frame: &Frame<'_>,
+    pts: &[Point3<f64>],
+    sigma_m: f64,
+) -> Option<(fit::PlaneFit, Vec<Point3<f64>>, Vector3<f64>)> {
+    let (plane, inliers) = fit::fit_plane(pts, plane_tolerance_m(sigma_m))?;
+    if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
+        return None;
+    }
+    let n = if plane.normal.dot(&frame.up_camera) < 0.0 {
+        -plane.normal
+    } else {
+        plane.normal
+    };
+    Some((plane, inliers, n))
+}
+
 /// A bottle standing on its base, for the parallel second tool: the region
 /// is its shoulder, a flat ring around the neck, seen whole (inner and
 /// outer radius those of the neck and the body, after the border the
@@ -446,15 +473,8 @@ fn try_standing_bottle(
 ) -> Option<Hypothesis> {
     cfg.edge_gripper()?;
     let b = &cfg.bottle;
-    let plane_tol_m = 0.0015 + 3.0 * sigma_m;
-    let (plane, inliers) = fit::fit_plane(pts, plane_tol_m)?;
-    if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
-        return None;
-    }
-    let mut n = plane.normal;
-    if n.dot(&frame.up_camera) < 0.0 {
-        n = -n;
-    }
+    let plane_tol_m = plane_tolerance_m(sigma_m);
+    let (plane, inliers, n) = flat_region(frame, pts, sigma_m)?;
     let (u, v) = fit::orthonormal_pair(&n);
     let xy: Vec<Vector2<f64>> = inliers
         .iter()
@@ -1024,16 +1044,8 @@ fn try_can(
     pixel_count: usize,
 ) -> Result<Hypothesis, Refusal> {
     let h = cfg.can_half_extents_m;
-    let plane_tol_m = 0.0015 + 3.0 * sigma_m;
-    let (plane, inliers) = fit::fit_plane(pts, plane_tol_m).ok_or(Refusal::PlaneFit)?;
-    // A side face merged into the region is shed by the inlier band.
-    if plane.rms_m > 0.0005 + 1.5 * sigma_m || plane.inlier_fraction < 0.5 {
-        return Err(Refusal::PlaneFit);
-    }
-    let mut n = plane.normal;
-    if n.dot(&frame.up_camera) < 0.0 {
-        n = -n;
-    }
+    let plane_tol_m = plane_tolerance_m(sigma_m);
+    let (plane, inliers, n) = flat_region(frame, pts, sigma_m).ok_or(Refusal::PlaneFit)?;
     // In-plane principal axes of the face.
     let (u0, v0) = fit::orthonormal_pair(&n);
     let c = plane.centroid;
